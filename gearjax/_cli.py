@@ -114,29 +114,62 @@ def _cmd_sweep(args):
         model = _build_model(args.model, _parse_set(args.set))
         res = gj.sweep(model, params, np.zeros(2), args.transient, args.record, rtol=args.rtol,
                        atol=args.atol, solver=_solver(args.solver), every=args.every,
-                       checkpoint=args.checkpoint, progress=True)
+                       checkpoint=args.checkpoint, progress=True, lyapunov=args.lyapunov,
+                       classify=args.classify)
     except ValueError as e:
         raise SystemExit(f"error: {e}")
     os.makedirs(args.out, exist_ok=True)
     res.save(os.path.join(args.out, "sweep.npz"))
     names = list(params)
     if len(names) == 1 or not args.grid:
-        fig, axes = plt.subplots(1, 2, figsize=(14, 5))
-        for comp, ax in enumerate(axes):
+        lyap = res.exponents is not None
+        fig, axes = plt.subplots(1, 3 if lyap else 2, figsize=(21 if lyap else 14, 5))
+        for comp, ax in enumerate(axes[:2]):
             gj.plot_bifurcation(res, names[0], component=comp, ax=ax)
+        if lyap:
+            _plot_exponent(axes[2], res, names[0])
         fig.suptitle(f"{args.model} model: bifurcation diagram in {names[0]}")
     else:
-        distinct = _distinct_points(res.ys)
-        fig, ax = plt.subplots(figsize=(8, 6))
-        gj.plot_map(res, distinct, names[0], names[1], ax=ax,
+        lyap = res.exponents is not None
+        fig, axes = plt.subplots(1, 2 if lyap else 1, figsize=(16 if lyap else 8, 6),
+                                 squeeze=False)
+        gj.plot_map(res, _distinct_points(res.ys), names[0], names[1], ax=axes[0, 0],
                     label=f"distinct Poincaré points (of {args.record})")
+        if lyap:
+            gj.plot_map(res, res.exponents[:, 0], names[0], names[1], ax=axes[0, 1],
+                        label="largest Lyapunov exponent λ1", cmap="coolwarm")
     fig.tight_layout()
     fig.savefig(os.path.join(args.out, "sweep.png"), dpi=120)
     summary = dict(n=len(res), failed=res.n_failed, params=names, info=res.info)
+    if res.regime is not None:
+        summary["regimes"] = {gj.Regime(c).name.lower(): int(np.sum(res.regime == c))
+                              for c in np.unique(res.regime)}
+        periods = res.period[res.regime == gj.Regime.PERIODIC]
+        summary["periods"] = {int(p): int(np.sum(periods == p)) for p in np.unique(periods)}
+    if res.exponents is not None:
+        ok = res.ok
+        summary["max_lambda1"] = float(np.max(res.exponents[ok, 0])) if ok.any() else None
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2, default=str)
     print(f"wrote {args.out}/sweep.npz and sweep.png ({res.n_failed} of {len(res)} failed)")
     return 0
+
+
+def _plot_exponent(ax, res, name):
+    """λ1 against the swept parameter with its block standard error (failed members left out)."""
+    import numpy as np
+
+    from .plot import symbol
+
+    p, ok = np.asarray(res.params[name]), res.ok
+    order = np.argsort(p[ok])
+    lam, err = res.exponents[ok, 0][order], res.spread[ok, 0][order]
+    ax.plot(p[ok][order], lam, "-", color="C3", lw=0.8)
+    ax.fill_between(p[ok][order], lam - 3 * err, lam + 3 * err, color="C3", alpha=0.25, lw=0,
+                    label="± 3 block standard errors")
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    ax.set(xlabel=symbol(name), ylabel="largest Lyapunov exponent λ1 (per unit time)")
+    ax.legend(loc="upper right", fontsize=8)
 
 
 def _distinct_points(ys, tol=1e-5):
@@ -332,6 +365,10 @@ def build_parser():
     ps.add_argument("--atol", type=float, default=1e-9)
     ps.add_argument("--solver", default="tsit5", help=", ".join(_SOLVERS))
     ps.add_argument("--checkpoint", default=None, help="directory for resumable chunks")
+    ps.add_argument("--lyapunov", action="store_true",
+                    help="also compute each member's Lyapunov spectrum over the recorded periods")
+    ps.add_argument("--classify", action="store_true",
+                    help="classify each member (period p, quasi-periodic, chaotic)")
     ps.add_argument("--out", default="sweep_out")
     ps.set_defaults(func=_cmd_sweep)
 

@@ -7,8 +7,13 @@ mesh's sharding while the traced right-hand side does not, so every implicit dif
 (Kvaerno, KenCarp: a Newton step with an LU solve) raises "pytree does not match out_structure"
 under `shard_map` and `pmap`. Explicit solvers are unaffected. Measured on jax 0.10.2.
 
-`shard_map_compatible()` relaxes that one comparison to shapes and dtypes, only while a sweep
-traces its sharded function; nothing else in lineax changes.
+`equinox` 0.13.8 makes the same comparison when a closure-converted function is called
+(`equinox._ad._check_closure_convert_input`): forward-mode derivatives of the event root find
+(optimistix's implicit JVP, used by `sweep(..., lyapunov=True)`) raise "Closure-converted
+function called with different dynamic arguments" under `shard_map` for the same reason.
+
+`shard_map_compatible()` relaxes these comparisons to shapes and dtypes, only while a sweep
+traces its sharded function; nothing else in lineax or equinox changes.
 """
 
 import contextlib
@@ -31,21 +36,35 @@ def _structure_equal_ignoring_sharding(x, y) -> bool:
     return eqx.tree_equal(x, y) is True
 
 
+def _strip_weak_dtype_and_sharding(tree):
+    return jtu.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), tree)
+
+
 @contextlib.contextmanager
 def shard_map_compatible():
-    """Within this context, lineax's structure check ignores sharding (see module doc)."""
+    """Within this context, lineax's and equinox's structure checks ignore sharding (see the
+    module doc)."""
+    patches = []  # (module, attribute name, replacement)
     try:
         import lineax._misc as lx_misc
         import lineax._solver.misc as lx_solver_misc
     except ImportError:  # a lineax layout we do not know: nothing to patch
-        yield
-        return
-    modules = [m for m in (lx_misc, lx_solver_misc) if hasattr(m, "structure_equal")]
-    saved = [m.structure_equal for m in modules]
+        pass
+    else:
+        patches += [(m, "structure_equal", _structure_equal_ignoring_sharding)
+                    for m in (lx_misc, lx_solver_misc) if hasattr(m, "structure_equal")]
     try:
-        for m in modules:
-            m.structure_equal = _structure_equal_ignoring_sharding
+        import equinox._ad as eqx_ad
+    except ImportError:
+        pass
+    else:
+        if hasattr(eqx_ad, "_strip_weak_dtype"):
+            patches.append((eqx_ad, "_strip_weak_dtype", _strip_weak_dtype_and_sharding))
+    saved = [getattr(m, name) for m, name, _ in patches]
+    try:
+        for m, name, f in patches:
+            setattr(m, name, f)
         yield
     finally:
-        for m, f in zip(modules, saved):
-            m.structure_equal = f
+        for (m, name, _), f in zip(patches, saved):
+            setattr(m, name, f)

@@ -11,7 +11,11 @@ Design (measured in `benchmarks/bench_sweep.py`):
   run until the slowest has finished, so smaller chunks waste fewer masked steps), reports
   progress, and writes each finished chunk atomically to `checkpoint` so an interrupted sweep
   resumes bit-identically;
-- failed members (a nonzero status) are NaN, counted, named in a warning, and left out of plots.
+- failed members (a nonzero status) are NaN, counted, named in a warning, and left out of plots;
+- with `lyapunov=True` every member also carries its tangent map (forward-mode AD of the
+  event-located flow, QR every mesh period, as `lyapunov_spectrum`) over the recorded window,
+  giving the spectrum and its block spread on the same trajectory as the points; `classify=True`
+  adds the regime (period p, quasi-periodic, chaotic) of `gearjax.classify`.
 """
 
 import dataclasses
@@ -25,10 +29,12 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import NamedSharding, PartitionSpec as P
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from ._compat import shard_map_compatible
-from ._integrate import _check_state, make_config, poincare_points
+from ._integrate import FlowStats, _check_state, _masked_flow, make_config, poincare_points
+from ._lyapunov import _finish, _qr_logs
 from ._models._base import AbstractGearModel
 from ._status import Status
 
@@ -59,6 +65,10 @@ class SweepResult:
     - `status`: `(batch,)` `gearjax.Status` codes; `ok` is `status == 0`.
     - `num_steps`: `(batch,)` accepted + rejected solver steps; `num_events`: contact switches.
     - `info`: the sweep's settings.
+    - `exponents`, `spread`: `(batch, 2)` Lyapunov spectrum per unit time (descending) and its
+      block standard error, with `lyapunov=True` (else None); NaN for failed members.
+    - `regime`, `period`: `(batch,)` `gearjax.Regime` codes and periods (0 unless periodic),
+      with `classify=True` (else None).
     """
 
     params: dict
@@ -68,6 +78,12 @@ class SweepResult:
     num_steps: np.ndarray
     num_events: np.ndarray
     info: dict
+    exponents: np.ndarray | None = None
+    spread: np.ndarray | None = None
+    regime: np.ndarray | None = None
+    period: np.ndarray | None = None
+
+    _OPTIONAL = ("exponents", "spread", "regime", "period")
 
     @property
     def ok(self) -> np.ndarray:
@@ -85,14 +101,18 @@ class SweepResult:
         arrays = {f"param_{k}": v for k, v in self.params.items()}
         arrays.update(ts=self.ts, ys=self.ys, status=self.status, num_steps=self.num_steps,
                       num_events=self.num_events, info=np.asarray(json.dumps(self.info)))
+        arrays.update({k: getattr(self, k) for k in self._OPTIONAL
+                       if getattr(self, k) is not None})
         _atomic_savez(path, **arrays)
 
     @classmethod
     def load(cls, path):
+        """Read a result written by `save`."""
         with np.load(path) as z:
             params = {k[6:]: z[k] for k in z.files if k.startswith("param_")}
+            optional = {k: z[k] for k in cls._OPTIONAL if k in z.files}
             return cls(params, z["ts"], z["ys"], z["status"], z["num_steps"], z["num_events"],
-                       json.loads(str(z["info"])))
+                       json.loads(str(z["info"])), **optional)
 
 
 def _atomic_savez(path, **arrays):
@@ -173,7 +193,48 @@ def _to_host(x):
     return np.asarray(x)
 
 
-def _make_runner(devices, cfg, n_record, every, vmap_size):
+def _lyapunov_section(model, cfg, y0, n_transient, n_record, every, t0, n_blocks):
+    """Poincaré points as `poincare_points` and, over the recorded window of
+    `n_record * every` mesh periods, the Lyapunov spectrum (tangent map of each mesh period by
+    `jax.jacfwd` of the event-located flow, QR every period). Returns `(PoincareSection,
+    exponents, spread)`."""
+    dtype = y0.dtype
+    period = model.period
+    t0 = jnp.asarray(t0, dtype)
+    mode0 = model.initial_mode(t0, y0)
+    carry = (y0, mode0, jnp.zeros((), jnp.int32), FlowStats.zeros())
+
+    def plain(i, c):
+        t = t0 + jnp.asarray(i).astype(dtype) * period
+        return _masked_flow(model, cfg, t, t + period, *c)
+
+    carry = jax.lax.fori_loop(0, n_transient * every, plain, carry)
+    n = y0.shape[0]
+
+    def tangent(c, i):
+        y, mode, status, stats, Q = c
+        t = t0 + i * period
+
+        def one(z):
+            y1, mode1, status1, stats1 = _masked_flow(model, cfg, t, t + period, z, mode, status,
+                                                      stats)
+            return y1, (y1, mode1, status1, stats1)
+
+        J, (y1, mode1, status1, stats1) = jax.jacfwd(one, has_aux=True)(y)
+        J = jnp.where(status1 == Status.SUCCESS, J, jnp.eye(n, dtype=dtype))
+        Q1, logs = _qr_logs(J, Q)
+        return (y1, mode1, status1, stats1, Q1), (logs, y)
+
+    idx = (n_transient * every + jnp.arange(n_record * every)).astype(dtype)
+    (_, _, status, stats, _), (logs, ys) = jax.lax.scan(
+        tangent, (*carry, jnp.eye(n, dtype=dtype)), idx
+    )
+    lyap = _finish(logs, status, period, n_blocks)
+    ts = t0 + (n_transient + jnp.arange(n_record)).astype(dtype) * (period * every)
+    return (ts, ys[::every], status, stats), lyap.exponents, lyap.spread
+
+
+def _make_runner(devices, cfg, n_record, every, vmap_size, n_blocks=None):
     mesh = jax.make_mesh((len(devices),), ("b",), axis_types=(jax.sharding.AxisType.Auto,),
                          devices=devices)
 
@@ -181,9 +242,16 @@ def _make_runner(devices, cfg, n_record, every, vmap_size):
     def run(model_arrays, model_static, names, values, y0, n_transient, t0):
         def member(vals, y):
             model = _swept_model(eqx.combine(model_arrays, model_static), names, vals)
-            sec = poincare_points(model, cfg, y, n_transient, n_record, every, t0)
-            steps = sec.stats.num_accepted_steps + sec.stats.num_rejected_steps
-            return sec.ts, sec.ys, sec.status, steps, sec.stats.num_events
+            if n_blocks is None:
+                sec = poincare_points(model, cfg, y, n_transient, n_record, every, t0)
+                ts, ys, status, stats = sec.ts, sec.ys, sec.status, sec.stats
+                nan = jnp.full((2,), jnp.nan, ys.dtype)
+                exps = spread = nan
+            else:
+                (ts, ys, status, stats), exps, spread = _lyapunov_section(
+                    model, cfg, y, n_transient, n_record, every, t0, n_blocks)
+            steps = stats.num_accepted_steps + stats.num_rejected_steps
+            return ts, ys, status, steps, stats.num_events, exps, spread
 
         if vmap_size is None:
             local = jax.vmap(member)
@@ -203,7 +271,9 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
           rtol: float = 1e-9, atol: float = 1e-9, solver=None, every: int = 1, t0: float = 0.0,
           chunk_size: int | None = None, devices=None, checkpoint=None, progress: bool = True,
           max_steps: int = 100_000, max_segments=None, refine_events=None,
-          vmap_size: int | None = None, warn_failed: bool = True) -> SweepResult:
+          vmap_size: int | None = None, warn_failed: bool = True, lyapunov: bool = False,
+          n_blocks: int = 10, classify: bool = False, max_period: int = 16,
+          period_tol: float = 1e-6) -> SweepResult:
     r"""Poincaré sections of a model for a batch of parameter values (bifurcation diagrams, maps).
 
     **Arguments:**
@@ -230,6 +300,14 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
       different sweep raises.
     - `progress`: show a tqdm progress bar.
     - `warn_failed`: warn, naming their count and parameter values, if members failed.
+    - `lyapunov`: also compute each member's Lyapunov spectrum over the recorded window
+      (`n_record * every` mesh periods, QR re-orthonormalisation every mesh period, on the same
+      trajectory as the points; see `lyapunov_spectrum`) with its block spread over `n_blocks`
+      blocks. Costs about 2-3x the plain sweep (forward-mode tangents). The points are those of
+      the plain sweep (same operations on the primal).
+    - `classify`: add `regime` and `period` from `gearjax.classify` (the points, and the
+      exponents when `lyapunov=True`); `max_period` (capped at `n_record // 2`) and
+      `period_tol` are its `max_period` and `tol`.
 
     **Returns:** a `SweepResult`.
 
@@ -252,6 +330,12 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
                                       and vmap_size >= 1):
         raise ValueError(f"vmap_size = {vmap_size!r} is out of range; allowed: None or an "
                          "integer >= 1")
+    if not (isinstance(n_blocks, (int, np.integer)) and not isinstance(n_blocks, bool)
+            and n_blocks >= 1):
+        raise ValueError(f"n_blocks = {n_blocks!r} is out of range; allowed: integer >= 1")
+    if classify and n_record < 2:
+        raise ValueError(f"n_record = {n_record!r} is out of range for classify=True; allowed: "
+                         "integer >= 2")
     if chunk_size is None:
         chunk_size = 64 * n_dev
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
@@ -266,7 +350,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
                     atol=atol, solver=repr(cfg.solver), chunk_size=chunk_size, n_devices=n_dev,
                     max_steps=max_steps, max_segments=cfg.max_segments,
                     refine_events=cfg.refine_events, model=type(model).__name__,
-                    vmap_size=vmap_size)
+                    vmap_size=vmap_size, lyapunov=bool(lyapunov),
+                    n_blocks=int(n_blocks) if lyapunov else None)
 
     n_chunks = -(-n // chunk_size)
     done = {}
@@ -293,7 +378,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
                     done[i] = {k: z[k] for k in z.files}
 
     arrays, static = eqx.partition(model, eqx.is_array)
-    run, sharding = _make_runner(devices, cfg, int(n_record), int(every), vmap_size)
+    run, sharding = _make_runner(devices, cfg, int(n_record), int(every), vmap_size,
+                                 int(n_blocks) if lyapunov else None)
     from tqdm.auto import tqdm
 
     bar = tqdm(total=n, desc="sweep", unit="member", disable=not progress)
@@ -310,8 +396,10 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         with shard_map_compatible():
             out = run(arrays, static, names, vals, ys0, jnp.asarray(n_transient),
                       jnp.asarray(t0, dtype))
-        ts, ys, status, steps, events = (_to_host(o)[: hi - lo] for o in out)
+        ts, ys, status, steps, events, exps, spread = (_to_host(o)[: hi - lo] for o in out)
         piece = dict(ts=ts, ys=ys, status=status, num_steps=steps, num_events=events)
+        if lyapunov:
+            piece.update(exponents=exps, spread=spread)
         if checkpoint is not None and jax.process_index() == 0:
             _atomic_savez(os.path.join(checkpoint, f"chunk_{i:06d}.npz"), **piece)
         pieces.append(piece)
@@ -323,7 +411,15 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         params={name: v for name, v in zip(names, values)},
         ts=cat["ts"], ys=cat["ys"], status=cat["status"].astype(np.int32),
         num_steps=cat["num_steps"], num_events=cat["num_events"], info=settings,
+        exponents=cat.get("exponents"), spread=cat.get("spread"),
     )
+    if classify:
+        from ._classify import classify as classify_fn
+
+        cls = classify_fn(result.ys, result.exponents, result.spread, status=result.status,
+                          max_period=int(min(max_period, n_record // 2)), tol=period_tol)
+        result.regime = np.asarray(cls.code)
+        result.period = np.asarray(cls.period)
     if warn_failed and result.n_failed:
         bad = np.flatnonzero(~result.ok)
         shown = ", ".join(

@@ -34,12 +34,20 @@ def test_paper_command_writes_every_figure(tmp_path):
 
 def test_sweep_command(tmp_path):
     out = _cli("sweep", "--param", "nu=1.2:1.8:3", "--set", "zeta=0.08", "--transient", "2",
-               "--record", "3", "--out", str(tmp_path))
+               "--record", "4", "--lyapunov", "--classify", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr[-3000:]
     with np.load(tmp_path / "sweep.npz") as z:
-        assert z["ys"].shape == (3, 3, 2)
+        assert z["ys"].shape == (3, 4, 2)
         np.testing.assert_allclose(z["param_nu"], [1.2, 1.5, 1.8])
-    assert (tmp_path / "sweep.png").exists()
+        assert z["exponents"].shape == (3, 2)
+        # Liouville: each spectrum sums to -2 zeta
+        np.testing.assert_allclose(z["exponents"].sum(axis=1), -0.16, atol=1e-6)
+        assert z["regime"].shape == (3,)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert sum(summary["regimes"].values()) == 3
+    assert summary["max_lambda1"] == pytest.approx(float(np.max(np.load(
+        tmp_path / "sweep.npz")["exponents"][:, 0])))
+    assert (tmp_path / "sweep.png").stat().st_size > 10_000
 
 
 def test_sweep_command_reports_bad_input():

@@ -42,6 +42,53 @@ def test_sweep_of_smoothed_model_and_default_solver():
     assert np.max(np.abs(res.ys[1] - np.asarray(sec.ys))) < 1e-12
 
 
+LYAP_BASE = dict(zeta=0.1, nu=1.5, B=3.5, B0=1.0, eta=7.0)
+LYAP_NUS = np.array([1.2, 2.0, 2.6])  # periodic responses at zeta = 0.1 (no chaos amplification)
+
+
+def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum():
+    model = gj.SatoModel(**LYAP_BASE)
+    kw = dict(solver=diffrax.Tsit5(), progress=False)
+    plain = gj.sweep(model, {"nu": LYAP_NUS}, np.zeros(2), 30, 16, **kw)
+    res = gj.sweep(model, {"nu": LYAP_NUS}, np.zeros(2), 30, 16, lyapunov=True, n_blocks=4,
+                   classify=True, max_period=8, **kw)
+    assert np.max(np.abs(res.ys - plain.ys)) < 1e-12
+    assert res.exponents.shape == (3, 2) and res.spread.shape == (3, 2)
+    # Liouville: the spectrum sums to -2 zeta.
+    assert np.max(np.abs(res.exponents.sum(axis=1) + 2 * 0.1)) < 1e-6
+    for i, nu in enumerate(LYAP_NUS):
+        ref = gj.lyapunov_spectrum(gj.SatoModel(**(LYAP_BASE | {"nu": nu})), np.zeros(2), 30, 16,
+                                   n_blocks=4, solver=diffrax.Tsit5(), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(res.exponents[i], np.asarray(ref.exponents), atol=1e-8)
+        np.testing.assert_allclose(res.spread[i], np.asarray(ref.spread), atol=1e-8)
+    cls = gj.classify(res.ys, res.exponents, res.spread, status=res.status, max_period=8)
+    assert res.regime.tolist() == np.asarray(cls.code).tolist()
+    assert res.period.tolist() == np.asarray(cls.period).tolist()
+    # these damped responses settle: none is called chaotic, at least one is periodic
+    assert gj.Regime.CHAOTIC not in res.regime.tolist()
+    assert gj.Regime.PERIODIC in res.regime.tolist()
+
+
+def test_sweep_with_lyapunov_every_two_periods_and_round_trip(tmp_path):
+    model = gj.SatoModel(**LYAP_BASE)
+    kw = dict(solver=diffrax.Tsit5(), progress=False)
+    plain = gj.sweep(model, {"nu": LYAP_NUS[:2]}, np.zeros(2), 5, 3, every=2, **kw)
+    res = gj.sweep(model, {"nu": LYAP_NUS[:2]}, np.zeros(2), 5, 3, every=2, lyapunov=True,
+                   checkpoint=tmp_path / "ck", **kw)
+    assert np.max(np.abs(res.ys - plain.ys)) < 1e-12
+    np.testing.assert_allclose(res.ts, plain.ts, rtol=1e-15)
+    assert res.regime is None
+    again = gj.sweep(model, {"nu": LYAP_NUS[:2]}, np.zeros(2), 5, 3, every=2, lyapunov=True,
+                     checkpoint=tmp_path / "ck", **kw)  # resumed from the checkpoint
+    assert np.array_equal(again.exponents, res.exponents)
+    res.save(tmp_path / "r.npz")
+    back = gj.SweepResult.load(tmp_path / "r.npz")
+    assert np.array_equal(back.exponents, res.exponents)
+    assert np.array_equal(back.spread, res.spread, equal_nan=True)
+    with pytest.raises(ValueError, match="n_blocks"):
+        gj.sweep(model, {"nu": [1.5]}, np.zeros(2), 1, 1, lyapunov=True, n_blocks=0, **kw)
+
+
 def test_grid_is_an_outer_product():
     g = gj.grid(nu=[1.0, 2.0, 3.0], B=[0.5, 1.5])
     assert g["nu"].tolist() == [1, 1, 2, 2, 3, 3]
@@ -102,13 +149,22 @@ def test_sharded_equals_unsharded_on_forced_host_devices():
 assert len(jax.devices()) == 2, jax.devices()
 a = run(None)
 b = run(jax.devices()[:1])
-print("MAXDIFF", np.max(np.abs(a.ys - b.ys)))
+la = gj.sweep(model, {"nu": nus[:4]}, np.zeros(2), 2, 3, solver=diffrax.Tsit5(), chunk_size=2,
+              lyapunov=True, progress=False)
+lb = gj.sweep(model, {"nu": nus[:4]}, np.zeros(2), 2, 3, solver=diffrax.Tsit5(), chunk_size=2,
+              lyapunov=True, devices=jax.devices()[:1], progress=False)
+print("MAXDIFF", np.max(np.abs(a.ys - b.ys)), "LYAPDIFF",
+      np.max(np.abs(la.exponents - lb.exponents)))
 """
     out = _run_script(SWEEP_SCRIPT.format(body=body),
                       {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"})
     assert out.returncode == 0, out.stderr[-3000:]
-    diff = float(out.stdout.split("MAXDIFF")[1])
+    diff, lyap_diff = (float(x) for x in out.stdout.split("MAXDIFF")[1].split("LYAPDIFF"))
     assert diff < 1e-12
+    # Exponents: a member's events are root-found with the whole (batch-dependent) group, which
+    # moves states at the 1e-14 level (docs/integration.md); the tangent maps through the event
+    # times amplify that (measured 1.1e-11 here, on a chaotic member).
+    assert lyap_diff < 1e-9
 
 
 def test_interrupted_sweep_resumes_bit_identically(tmp_path):
