@@ -19,6 +19,7 @@ Design (measured in `benchmarks/bench_sweep.py`):
 """
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -234,7 +235,13 @@ def _lyapunov_section(model, cfg, y0, n_transient, n_record, every, t0, n_blocks
     return (ts, ys[::every], status, stats), lyap.exponents, lyap.spread
 
 
+@functools.lru_cache(maxsize=32)
 def _make_runner(devices, cfg, n_record, every, vmap_size, n_blocks=None):
+    """The compiled sharded runner for one configuration; cached, so that repeated sweeps
+    (notebooks, chunks of a resumed sweep, parameter studies) compile once per shape.
+
+    `devices` is a tuple; `cfg` (an equinox module of static settings) is hashable.
+    """
     mesh = jax.make_mesh((len(devices),), ("b",), axis_types=(jax.sharding.AxisType.Auto,),
                          devices=devices)
 
@@ -378,7 +385,7 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
                     done[i] = {k: z[k] for k in z.files}
 
     arrays, static = eqx.partition(model, eqx.is_array)
-    run, sharding = _make_runner(devices, cfg, int(n_record), int(every), vmap_size,
+    run, sharding = _make_runner(tuple(devices), cfg, int(n_record), int(every), vmap_size,
                                  int(n_blocks) if lyapunov else None)
     from tqdm.auto import tqdm
 

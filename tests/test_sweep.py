@@ -89,6 +89,19 @@ def test_sweep_with_lyapunov_every_two_periods_and_round_trip(tmp_path):
         gj.sweep(model, {"nu": [1.5]}, np.zeros(2), 1, 1, lyapunov=True, n_blocks=0, **kw)
 
 
+def test_repeated_sweeps_reuse_the_compiled_runner():
+    from gearjax._sweep import _make_runner
+
+    model = gj.SatoModel(**BASE)
+    kw = dict(solver=diffrax.Tsit5(), progress=False)
+    gj.sweep(model, {"nu": [1.5, 1.6]}, np.zeros(2), 1, 2, **kw)
+    before = _make_runner.cache_info()
+    # other values, another model field, another transient: same shapes and settings
+    gj.sweep(gj.SatoModel(**(BASE | {"eta": 5.0})), {"nu": [1.7, 1.8]}, np.zeros(2), 2, 2, **kw)
+    after = _make_runner.cache_info()
+    assert after.hits == before.hits + 1 and after.misses == before.misses
+
+
 def test_grid_is_an_outer_product():
     g = gj.grid(nu=[1.0, 2.0, 3.0], B=[0.5, 1.5])
     assert g["nu"].tolist() == [1, 1, 2, 2, 3, 3]
