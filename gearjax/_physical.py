@@ -660,3 +660,50 @@ class SpurGearPair:
         params["stiffness"] = 1.0 if stiffness == "constant" else stiffness
         params.update(overrides)
         return SatoModel(**params)
+
+    def to_muller_model(self, *, key=None, teeth: int | None = None, a: float = 0.0,
+                        b: float = 0.0, **overrides):
+        r"""A `gearjax.MullerModel` (spring palisade) of this pair.
+
+        Scales as for the rectangular law (`scales("rectangular")`): with the default pair
+        stiffness $(0.5, 0.6)$ the palisade's total stiffness is 1 in double and 0.6 in single
+        contact, the rectangular law's, whose mean $\bar k = 0.6 + 0.4(\varepsilon - 1)$ then
+        carries $k_{mean}$. So $\zeta$, $\nu$, $B_0 = 1$, $\eta$ and $\varepsilon$ are those of
+        `to_dimensionless("rectangular")`.
+
+        **The excitation** (a choice, stated here): with a `quality` grade the manufacturing
+        error enters as what it is, per-tooth base-pitch errors, drawn uniformly in
+        $\pm f_{pb}/\delta_{ref}$ ($f_{pb} = f_{pt}\cos\alpha_t$, the larger gear's $f_{pt}$,
+        as `transmission_error`) for the `teeth` teeth of the wheel (default $z_2$) from `key`;
+        the harmonic excitation is then $B = 0$. With `te_amplitude` instead, there are no
+        pitch errors and $B$ is the harmonic equivalent of `to_dimensionless`. With neither,
+        both are zero.
+
+        **Arguments:**
+
+        - `key`: a `jax.random` key for the pitch errors (needed with a `quality` grade).
+        - `teeth`: teeth carrying the errors (default `z2`): the excitation repeats every
+          `teeth` mesh periods (`MullerModel.error_period`).
+        - `a`, `b`: the tip-relief parabola and the linear profile term (dimensionless, in units
+          of $\delta_{ref}$).
+        - `**overrides`: further keyword arguments of `MullerModel` (e.g. `theta`, `smoothing`,
+          `B`).
+
+        **Returns:** the `MullerModel`.
+        """
+        from gearjax import MullerModel  # lazy: the model package imports jax
+
+        params = self.to_dimensionless("rectangular")
+        if self.quality is not None:
+            if key is None:
+                _fail("key", key, "a jax.random key", "the pitch errors of the quality grade")
+            z = self.z2 if teeth is None else teeth
+            if isinstance(z, bool) or not isinstance(z, int) or z < 1:
+                _fail("teeth", teeth, "an integer >= 1")
+            delta_um = self.scales("rectangular")["delta_ref"] * 1e6
+            params.update(B=0.0, z=z, key=key, f_pi=self.transmission_error / delta_um)
+        elif key is not None or teeth is not None:
+            _fail("key", key, "None without a quality grade (pitch errors come from the grade)")
+        params.update(a=a, b=b)
+        params.update(overrides)
+        return MullerModel(**params)

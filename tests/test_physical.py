@@ -6,8 +6,8 @@ import math
 import re
 import warnings
 
+import numpy as np
 import pytest
-
 
 _physical = importlib.import_module("gearjax._physical")
 SpurGearPair = _physical.SpurGearPair
@@ -280,3 +280,48 @@ _BAD = [
 def test_bad_input(name, overrides):
     with pytest.raises(ValueError, match=rf"\b{re.escape(name)} = "):
         SpurGearPair(**{**_BASE, **overrides})
+
+
+def test_to_muller_model_equals_sato_rectangular_without_errors():
+    import diffrax
+    import jax.numpy as jnp
+
+    import gearjax
+
+    # te_amplitude given: harmonic excitation, no pitch errors; at this light load and speed
+    # near the main resonance the teeth separate.
+    pair = _spur_example(T1=50.0, n1=15000.0, te_amplitude=8.0)
+    muller = pair.to_muller_model()
+    params = pair.to_dimensionless("rectangular")
+    for name in ("zeta", "nu", "B", "B0", "eta", "contact_ratio"):
+        assert float(getattr(muller, name)) == pytest.approx(params[name], rel=1e-12)
+    assert np.all(np.asarray(muller.pitch_errors) == 0)
+    sato = pair.to_sato_model("rectangular")
+    T = float(sato.period)
+    ts = T * (np.arange(10 * 4 + 1) + 0.3) / 4
+    kw = dict(ts=ts, solver=diffrax.Tsit5(), rtol=1e-11, atol=1e-11)
+    a = gearjax.simulate(muller, jnp.zeros(2), ts[-1], **kw)
+    b = gearjax.simulate(sato, jnp.zeros(2), ts[-1], **kw)
+    assert np.max(np.abs(np.asarray(a.ys) - np.asarray(b.ys))) < 1e-10
+    assert int(a.stats.num_events) > 0  # the example separates: the contact logic is exercised
+
+
+def test_to_muller_model_pitch_errors_from_the_quality_grade():
+    import jax
+
+    pair = _spur_example()
+    graded = _spur_example(te_amplitude=None, quality=7)
+    bound = graded.transmission_error / (graded.scales("rectangular")["delta_ref"] * 1e6)
+    model = graded.to_muller_model(key=jax.random.key(3))
+    errors = np.asarray(model.pitch_errors)
+    assert errors.shape == (graded.z2,) and model.error_period == graded.z2
+    assert np.max(np.abs(errors)) <= bound and np.max(np.abs(errors)) > 0.5 * bound
+    assert float(model.B) == 0.0  # the grade enters as pitch errors, not as a harmonic
+    again = graded.to_muller_model(key=jax.random.key(3))
+    assert np.array_equal(np.asarray(again.pitch_errors), errors)
+    other = graded.to_muller_model(key=jax.random.key(4), teeth=17)
+    assert other.error_period == 17
+    with pytest.raises(ValueError, match="key"):
+        graded.to_muller_model()
+    with pytest.raises(ValueError, match="key"):
+        pair.to_muller_model(key=jax.random.key(0))  # no grade: no pitch errors to draw
