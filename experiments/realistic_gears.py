@@ -37,12 +37,16 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import pathlib
 import sys
 import time
 import warnings
 
-import jax
+# One host device per core: `gearjax.sweep` shards the batch over them.
+os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count()}")
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -117,12 +121,20 @@ def run_pairs(name, pairs, rows, args):
     base = gj.SatoModel(zeta=0.05, nu=1.0, B=0.0, B0=1.0, eta=10.0, contact_ratio=eps,
                         stiffness="trapezoidal")
     params = {k: np.array([d[k] for d in dims]) for k in ("zeta", "nu", "B", "eta")}
+    # Members sorted by nu (the step count per period grows like 1/nu) so that each vmapped
+    # chunk holds members of similar cost; results are put back in sampling order.
+    order = np.argsort(params["nu"])
     t0 = time.perf_counter()
-    res = gj.sweep(base, params, np.zeros(2), args.transient, args.record, rtol=TOL, atol=TOL,
-                   solver=diffrax.Tsit5(), lyapunov=True, n_blocks=args.blocks, classify=True,
-                   max_period=min(16, args.record // 2), progress=args.progress,
-                   max_steps=400_000, warn_failed=False)
+    res = gj.sweep(base, {k: v[order] for k, v in params.items()}, np.zeros(2), args.transient,
+                   args.record, rtol=TOL, atol=TOL, solver=diffrax.Tsit5(), lyapunov=True,
+                   n_blocks=args.blocks, classify=True, max_period=min(16, args.record // 2),
+                   progress=args.progress, max_steps=400_000, warn_failed=False,
+                   chunk_size=32 * len(jax.devices()))
     seconds = time.perf_counter() - t0
+    inverse = np.argsort(order)
+    for field in ("ts", "ys", "status", "num_steps", "num_events", "exponents", "spread",
+                  "regime", "period"):
+        setattr(res, field, getattr(res, field)[inverse])
     separated = np.zeros(len(pairs), dtype=object)
     back = np.zeros(len(pairs), dtype=object)
     for i in range(len(pairs)):
@@ -228,6 +240,21 @@ def summarise(results, paper_phys, paper_meas, args):
         lines.append(
             "No sampled point is chaotic: within these ranges the measurement supports the "
             "paper's conclusion.")
+    if chaotic:
+        bins = ((0, 20), (20, 40), (40, 80), (80, 1e9))
+        parts = []
+        for lo, hi in bins:
+            inside = [m for r in results for m in r["members"] if lo <= m["v"] < hi]
+            n_c = sum(m["regime"] == "chaotic" for m in inside)
+            label = f"v >= {lo} m/s" if hi > 1e8 else f"{lo} <= v < {hi} m/s"
+            parts.append(f"{label}: {n_c} of {len(inside)}")
+        v_min = min(m["v"] for _, m in chaotic)
+        lines.append(
+            "By pitch-line velocity (the paper's conclusion is for 'relatively small tangential "
+            f"velocities'), chaotic points: {'; '.join(parts)}. The slowest chaotic point runs "
+            f"at v = {v_min:.1f} m/s. Speed and grade were sampled independently: a designer "
+            "would not pair the highest speeds with the coarsest grades, and the table below "
+            "lets the reader apply such a rule.")
     if sep:
         ns = [m["N"] for _, m in sep]
         lines.append(
@@ -274,6 +301,18 @@ def write_markdown(results, paper_phys, paper_meas, summary, args, path):
             f"{count['failed']} | {sum(bool(m['separation']) for m in ms)} | "
             f"{sum(bool(m['back_flank']) for m in ms)} | {lam:+.4f} | {r['seconds']:.0f} | "
             f"{r['sum_error']:.1e} |")
+    bins = ((0, 20), (20, 40), (40, 80), (80, 1e9))
+    every = [m for r in results for m in r["members"]]
+    lines += ["", "## Chaotic points / all points, by grade and pitch-line velocity", "",
+              "| grade Q | " + " | ".join(f"v >= {lo} m/s" if hi > 1e8 else f"{lo}-{hi} m/s"
+                                          for lo, hi in bins) + " |",
+              "|---|" + "---|" * len(bins)]
+    for q in range(RANGES["quality"][0], RANGES["quality"][1] + 1):
+        cells = []
+        for lo, hi in bins:
+            inside = [m for m in every if m["quality"] == q and lo <= m["v"] < hi]
+            cells.append(f"{sum(m['regime'] == 'chaotic' for m in inside)} / {len(inside)}")
+        lines.append(f"| {q} | " + " | ".join(cells) + " |")
     flagged = [(r["pair"], m) for r in results for m in r["members"]
                if m["regime"] in ("chaotic", "quasiperiodic") or m["back_flank"]]
     if flagged:
