@@ -152,13 +152,23 @@ def _check_params(model, params):
             )
         arr = np.asarray(params[name], dtype=np.result_type(current.dtype, np.float64)
                          if jnp.issubdtype(current.dtype, jnp.floating) else float)
-        arr = arr.astype(current.dtype).reshape(-1)
+        arr = arr.astype(current.dtype)
+        if current.ndim == 0:
+            arr = arr.reshape(-1)
+        elif arr.shape[1:] != current.shape:
+            # A non-scalar field (e.g. a Müller model's pitch_errors, shape (z,)): one value of
+            # the field's shape per member.
+            raise ValueError(
+                f"params[{name!r}] has shape {arr.shape}; allowed: (batch, "
+                f"{', '.join(map(str, current.shape))}), one value of the field's shape "
+                f"{current.shape} per member"
+            )
         if n is None:
-            n = arr.size
-        elif arr.size != n:
+            n = arr.shape[0]
+        elif arr.shape[0] != n:
             raise ValueError(
                 f"params arrays must have equal lengths; {names[0]!r} has {n}, {name!r} has "
-                f"{arr.size}"
+                f"{arr.shape[0]}"
             )
         values.append(arr)
     if n == 0:
@@ -288,7 +298,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     - `model`: the base model (any gearjax model, exact or smoothed); every field not in
       `params` keeps its value.
     - `params`: dict of equal-length 1-D arrays naming numeric fields, e.g. `{"nu": nus}` or
-      `gearjax.grid(nu=..., B=...)`.
+      `gearjax.grid(nu=..., B=...)`. A non-scalar field takes one value of its shape per
+      member: `{"pitch_errors": errors}` with `errors` of shape `(batch, z)`.
     - `y0`: initial state, `(2,)` for all members or `(batch, 2)`.
     - `n_transient`, `n_record`: section periods discarded, then recorded.
     - `rtol`, `atol`, `solver`, `max_steps`, `max_segments`, `refine_events`: as `simulate`.
@@ -430,7 +441,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     if warn_failed and result.n_failed:
         bad = np.flatnonzero(~result.ok)
         shown = ", ".join(
-            "(" + ", ".join(f"{k}={result.params[k][j]:.6g}" for k in names) + ")"
+            "(" + ", ".join(f"{k}={result.params[k][j]:.6g}" for k in names
+                            if np.ndim(result.params[k][j]) == 0) + ")"
             for j in bad[:10]
         )
         codes = sorted({Status(int(c)).name for c in result.status[bad]})

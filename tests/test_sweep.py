@@ -237,3 +237,24 @@ def test_sweep_result_round_trip(tmp_path):
     res.save(tmp_path / "r.npz")
     back = gj.SweepResult.load(tmp_path / "r.npz")
     assert np.array_equal(back.ys, res.ys) and back.params.keys() == res.params.keys()
+
+
+def test_sweep_over_a_non_scalar_field_equals_loop():
+    # One pitch-error vector per member (shape (batch, z)); sections every z periods. A damped
+    # set: at zeta = 0.08 the batch-composition effect of vmapped events (docs/integration.md)
+    # grows to 1.2e-11 over these 15 periods (a one-member sweep equals poincare bit for bit).
+    base = gj.MullerModel(zeta=0.2, nu=1.5, B=3.5, B0=1.0, eta=7.0, a=20.0, b=2.0,
+                          pitch_errors=np.zeros(3))
+    errors = np.array([[0.0, 0.0, 0.0], [0.3, -0.2, 0.1], [-0.4, 0.5, 0.0]])
+    kw = dict(solver=diffrax.Tsit5(), progress=False)
+    res = gj.sweep(base, {"pitch_errors": errors, "nu": [1.5, 1.5, 1.4]}, np.zeros(2), 2, 3,
+                   every=3, **kw)
+    for i in range(3):
+        m = gj.MullerModel(zeta=0.2, nu=[1.5, 1.5, 1.4][i], B=3.5, B0=1.0, eta=7.0, a=20.0,
+                           b=2.0, pitch_errors=errors[i])
+        sec = gj.poincare(m, jnp.zeros(2), 2, 3, every=3, rtol=1e-9, atol=1e-9,
+                          solver=diffrax.Tsit5())
+        assert np.max(np.abs(np.asarray(sec.ys) - res.ys[i])) < 1e-12
+    assert np.max(np.abs(res.ys[1] - res.ys[0])) > 1e-3  # the errors matter
+    with pytest.raises(ValueError, match=r"pitch_errors.*shape"):
+        gj.sweep(base, {"pitch_errors": np.zeros((3, 4))}, np.zeros(2), 1, 1, **kw)
