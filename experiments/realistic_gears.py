@@ -102,32 +102,60 @@ def sample(name, n, rng):
 
 
 def check_contacts(model, y0, t0, n_periods=20, spp=64):
-    """Whether the teeth separate (x < 0) and the back flanks touch (x <= -eta) over a run."""
+    """Whether the teeth separate (zero mesh force: free flight in the backlash) and whether the
+    back flanks touch (negative dynamic load) over a run of `n_periods` mesh periods."""
     T = float(model.period)
     ts = t0 + np.arange(n_periods * spp + 1) * (T / spp)
     sol = gj.simulate(model, y0, float(ts[-1]), ts=ts, t0=t0, rtol=TOL, atol=TOL,
                       solver=diffrax.Tsit5(), throw=False)
-    x = np.asarray(sol.ys[:, 0])
-    if not np.all(np.isfinite(x)):
+    if not bool(sol.ok):
         return None, None
-    return bool(np.any(x < 0)), bool(np.any(x <= -float(model.eta)))
+    load = np.asarray(gj.dynamic_load(model, sol.ts, sol.ys))
+    return bool(np.any(load == 0.0)), bool(np.any(load < 0.0))
 
 
-def run_pairs(name, pairs, rows, args):
+def _models_of(pairs, kind, seed):
+    """(base model, swept params, member builder, sections every) for one pair geometry."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # helical warnings do not apply: spur pairs
-        dims = [p.to_dimensionless("trapezoidal") for p in pairs]
+        if kind == "sato":
+            dims = [p.to_dimensionless("trapezoidal") for p in pairs]
+            models = None
+        else:
+            # Per-tooth pitch errors on the pinion from the grade (one fixed random pattern,
+            # scaled by each point's f_pb / delta_ref), no harmonic excitation.
+            key = jax.random.key(seed)
+            models = [p.to_muller_model(key=key, teeth=p.z1) for p in pairs]
+            dims = [p.to_dimensionless("rectangular") for p in pairs]
     eps = dims[0]["contact_ratio"]
-    base = gj.SatoModel(zeta=0.05, nu=1.0, B=0.0, B0=1.0, eta=10.0, contact_ratio=eps,
-                        stiffness="trapezoidal")
-    params = {k: np.array([d[k] for d in dims]) for k in ("zeta", "nu", "B", "eta")}
+    names = ("zeta", "nu", "B", "eta")
+    params = {k: np.array([d[k] for d in dims]) for k in names}
+    if kind == "sato":
+        base = gj.SatoModel(zeta=0.05, nu=1.0, B=0.0, B0=1.0, eta=10.0, contact_ratio=eps,
+                            stiffness="trapezoidal")
+
+        def member(i):
+            return gj.SatoModel(**{k: float(params[k][i]) for k in names}, B0=1.0,
+                                contact_ratio=eps, stiffness="trapezoidal")
+        return base, params, member, 1, eps
+    params["B"] = np.zeros(len(pairs))
+    params["pitch_errors"] = np.stack([np.asarray(m.pitch_errors) for m in models])
+    return models[0], params, lambda i: models[i], models[0].error_period, eps
+
+
+def run_pairs(name, pairs, rows, args, kind="sato"):
+    base, params, member_model, every, eps = _models_of(pairs, kind, args.seed)
+    # Sections every `every` mesh periods (the Müller model's pitch errors repeat every z1
+    # periods); about the same number of mesh periods as the Sato runs.
+    n_tr = -(-args.transient // every)
+    n_rec = max(-(-args.record // every), 8)
     # Members sorted by nu (the step count per period grows like 1/nu) so that each vmapped
     # chunk holds members of similar cost; results are put back in sampling order.
     order = np.argsort(params["nu"])
     t0 = time.perf_counter()
-    res = gj.sweep(base, {k: v[order] for k, v in params.items()}, np.zeros(2), args.transient,
-                   args.record, rtol=TOL, atol=TOL, solver=diffrax.Tsit5(), lyapunov=True,
-                   n_blocks=args.blocks, classify=True, max_period=min(16, args.record // 2),
+    res = gj.sweep(base, {k: v[order] for k, v in params.items()}, np.zeros(2), n_tr, n_rec,
+                   every=every, rtol=TOL, atol=TOL, solver=diffrax.Tsit5(), lyapunov=True,
+                   n_blocks=args.blocks, classify=True, max_period=min(16, n_rec // 2),
                    progress=args.progress, max_steps=400_000, warn_failed=False,
                    chunk_size=32 * len(jax.devices()))
     seconds = time.perf_counter() - t0
@@ -143,21 +171,22 @@ def run_pairs(name, pairs, rows, args):
         elif res.num_events[i] == 0:
             separated[i] = back[i] = False
         else:
-            member = gj.SatoModel(**{k: float(params[k][i]) for k in params}, B0=1.0,
-                                  contact_ratio=eps, stiffness="trapezoidal")
-            separated[i], back[i] = check_contacts(member, res.ys[i, -1], float(res.ts[i, -1]))
+            separated[i], back[i] = check_contacts(member_model(i), res.ys[i, -1],
+                                                   float(res.ts[i, -1]))
     members = []
     for i, row in enumerate(rows):
         members.append(dict(
-            row, **{k: float(params[k][i]) for k in params}, ok=bool(res.ok[i]),
+            row, **{k: float(params[k][i]) for k in ("zeta", "nu", "B", "eta")},
+            ok=bool(res.ok[i]),
             lambda1=float(res.exponents[i, 0]), spread1=float(res.spread[i, 0]),
             regime=gj.Regime(int(res.regime[i])).name.lower(), period=int(res.period[i]),
             contact_switches=int(res.num_events[i]), separation=separated[i],
             back_flank=back[i],
         ))
-    return dict(pair=name, geometry=PAIRS[name], contact_ratio=eps, members=members,
-                seconds=seconds, sum_error=float(np.nanmax(np.abs(
-                    res.exponents.sum(axis=1) + 2 * params["zeta"]))))
+    return dict(pair=name, model=kind, geometry=PAIRS[name], contact_ratio=eps,
+                members=members, every=int(every), seconds=seconds,
+                sum_error=float(np.nanmax(np.abs(res.exponents.sum(axis=1)
+                                                 + 2 * params["zeta"]))))
 
 
 def paper_set_in_physical_terms():
@@ -187,10 +216,12 @@ def paper_set_measured(args):
 
 
 def plot(results, path):
-    fig, axes = plt.subplots(1, len(results), figsize=(7 * len(results), 5), squeeze=False)
+    cols = len({r["pair"] for r in results})
+    rows = -(-len(results) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(7 * cols, 5 * rows), squeeze=False)
     style = {"periodic": ("o", "C0"), "chaotic": ("*", "C3"), "quasiperiodic": ("s", "C2"),
              "unresolved": ("^", "0.5"), "failed": ("x", "k")}
-    for ax, r in zip(axes[0], results):
+    for ax, r in zip(axes.reshape(-1), results):
         for regime, (marker, colour) in style.items():
             ms = [m for m in r["members"] if m["regime"] == regime]
             if not ms:
@@ -205,62 +236,74 @@ def plot(results, path):
                        edgecolors="k", s=90, label=f"back-flank contact ({len(bf)})")
         ax.axvspan(0.85, 1.15, color="0.9", zorder=0, label="ISO main resonance")
         ax.set(xlabel="speed ratio N = n1 / n_E1", ylabel="accuracy grade Q (jittered by ζ)",
-               title=f"{r['pair']} pair (ε = {r['contact_ratio']:.3f}): regimes")
+               title=f"{r['model']}, {r['pair']} pair (ε = {r['contact_ratio']:.3f}): regimes")
         ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
+MODEL_LABELS = {
+    "sato": "Sato model (trapezoidal law), the grade as a harmonic TE at mesh frequency",
+    "muller": "Müller model (palisade, rectangular stiffness), the grade as per-tooth pitch "
+              "errors on the pinion (no harmonic)",
+}
+V_BINS = ((0, 20), (20, 40), (40, 80), (80, 1e9))
+
+
+def _v_label(lo, hi):
+    return f"v >= {lo} m/s" if hi > 1e8 else f"{lo} <= v < {hi} m/s"
+
+
+def summarise_model(results, kind, args):
+    ms = [m for r in results if r["model"] == kind for m in r["members"]]
+    if not ms:
+        return []
+    chaotic = [m for m in ms if m["regime"] == "chaotic"]
+    back = [m for m in ms if m["back_flank"]]
+    sep = [m for m in ms if m["separation"]]
+    failed = [m for m in ms if not m["ok"]]
+    lines = [f"**{MODEL_LABELS[kind]}.** Of {len(ms)} realistic operating points "
+             f"({len({r['pair'] for r in results if r['model'] == kind})} pairs, about "
+             f"{args.transient} transient + {args.record} measured mesh periods each, tol "
+             f"{TOL:g}), **{len(chaotic)} are chaotic** (λ1 above max(3 s.e., 1e-3)), "
+             f"{len(sep)} show tooth separation and {len(back)} back-flank contact; "
+             f"{len(failed)} solves failed."]
+    if chaotic:
+        parts = []
+        for lo, hi in V_BINS:
+            inside = [m for m in ms if lo <= m["v"] < hi]
+            parts.append(f"{_v_label(lo, hi)}: {sum(m in chaotic for m in inside)} of "
+                         f"{len(inside)}")
+        outside = sum(not 0.85 <= m["N"] <= 1.15 for m in chaotic)
+        lines.append(
+            f"The chaotic points lie at N = {min(m['N'] for m in chaotic):.2f}-"
+            f"{max(m['N'] for m in chaotic):.2f} ({outside} outside ISO 6336's main resonance "
+            f"range 0.85-1.15), grades {sorted({m['quality'] for m in chaotic})}, damping "
+            f"{min(m['zeta_phys'] for m in chaotic):.3f}-"
+            f"{max(m['zeta_phys'] for m in chaotic):.3f}. By pitch-line velocity: "
+            f"{'; '.join(parts)}; the slowest chaotic point runs at "
+            f"v = {min(m['v'] for m in chaotic):.1f} m/s.")
+    else:
+        lines.append("No sampled point is chaotic.")
+    if sep:
+        lines.append(
+            f"Tooth separation appears at N = {min(m['N'] for m in sep):.2f}-"
+            f"{max(m['N'] for m in sep):.2f}, v >= {min(m['v'] for m in sep):.1f} m/s.")
+    return lines
+
+
 def summarise(results, paper_phys, paper_meas, args):
     lines = []
-    total = sum(len(r["members"]) for r in results)
-    chaotic = [(r["pair"], m) for r in results for m in r["members"] if m["regime"] == "chaotic"]
-    back = [(r["pair"], m) for r in results for m in r["members"] if m["back_flank"]]
-    sep = [(r["pair"], m) for r in results for m in r["members"] if m["separation"]]
-    failed = [(r["pair"], m) for r in results for m in r["members"] if not m["ok"]]
+    for kind in MODEL_LABELS:
+        part = summarise_model(results, kind, args)
+        if part:
+            lines += [" ".join(part), ""]
     lines.append(
-        f"Of {total} realistic spur-gear operating points ({len(results)} pairs, "
-        f"{args.transient} transient + {args.record} measured mesh periods each, tol {TOL:g}), "
-        f"**{len(chaotic)} are chaotic** (λ1 above max(3 s.e., 1e-3)), {len(sep)} show tooth "
-        f"separation and {len(back)} back-flank contact; {len(failed)} solves failed.")
-    if chaotic:
-        lo = min(m["N"] for _, m in chaotic)
-        hi = max(m["N"] for _, m in chaotic)
-        qs = sorted({m["quality"] for _, m in chaotic})
-        z = max(m["zeta_phys"] for _, m in chaotic)
-        outside = sum(not 0.85 <= m["N"] <= 1.15 for _, m in chaotic)
-        lines.append(
-            f"The chaotic points lie at N = {lo:.2f}-{hi:.2f}, grades {qs}, damping up to "
-            f"ζ = {z:.3f}; {outside} of them outside ISO 6336's main resonance range "
-            "(0.85 <= N <= 1.15, where operation is to be avoided). Chaos does occur inside the "
-            "sampled design space, so the paper's conclusion does not hold without "
-            "qualification (see the table of these points).")
-    else:
-        lines.append(
-            "No sampled point is chaotic: within these ranges the measurement supports the "
-            "paper's conclusion.")
-    if chaotic:
-        bins = ((0, 20), (20, 40), (40, 80), (80, 1e9))
-        parts = []
-        for lo, hi in bins:
-            inside = [m for r in results for m in r["members"] if lo <= m["v"] < hi]
-            n_c = sum(m["regime"] == "chaotic" for m in inside)
-            label = f"v >= {lo} m/s" if hi > 1e8 else f"{lo} <= v < {hi} m/s"
-            parts.append(f"{label}: {n_c} of {len(inside)}")
-        v_min = min(m["v"] for _, m in chaotic)
-        lines.append(
-            "By pitch-line velocity (the paper's conclusion is for 'relatively small tangential "
-            f"velocities'), chaotic points: {'; '.join(parts)}. The slowest chaotic point runs "
-            f"at v = {v_min:.1f} m/s. Speed and grade were sampled independently: a designer "
-            "would not pair the highest speeds with the coarsest grades, and the table below "
-            "lets the reader apply such a rule.")
-    if sep:
-        ns = [m["N"] for _, m in sep]
-        lines.append(
-            f"Tooth separation appears at N = {min(ns):.2f}-{max(ns):.2f} (grades "
-            f"{sorted({m['quality'] for _, m in sep})}), i.e. near the resonances, with coarse "
-            "grades and light loads.")
+        "Speed and grade were sampled independently: a designer would not pair the highest "
+        "speeds with the coarsest grades; the tables below let the reader apply such a rule. "
+        "The paper's conclusion is for spur gears at 'relatively small tangential velocities'.")
+    lines.append("")
     lines.append(
         f"For contrast, the paper's chaotic set (ζ = 0.02, ν = 1.5, B = 3.5, η = 7) measures "
         f"λ1 = {paper_meas['lambda1']:+.4f} ± {paper_meas['spread1']:.4f} "
@@ -287,38 +330,40 @@ def write_markdown(results, paper_phys, paper_meas, summary, args, path):
              f"| damping ratio ζ | {RANGES['zeta'][0]} - {RANGES['zeta'][1]} |",
              f"| ISO 1328-1 grade Q | {RANGES['quality'][0]} - {RANGES['quality'][1]} |",
              "", "## Per pair", "",
-             "| pair | ε | points | periodic | chaotic | quasi-periodic | unresolved | failed | "
-             "separation | back flank | max λ1 | sweep time [s] | max sum error |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| model | pair | ε | points | periodic | chaotic | quasi-periodic | unresolved | "
+             "failed | separation | back flank | max λ1 | sweep time [s] | max sum error |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         ms = r["members"]
         count = {k: sum(m["regime"] == k for m in ms) for k in
                  ("periodic", "chaotic", "quasiperiodic", "unresolved", "failed")}
         lam = max((m["lambda1"] for m in ms if m["ok"]), default=float("nan"))
         lines.append(
-            f"| {r['pair']} | {r['contact_ratio']:.3f} | {len(ms)} | {count['periodic']} | "
+            f"| {r['model']} | {r['pair']} | {r['contact_ratio']:.3f} | {len(ms)} | "
+            f"{count['periodic']} | "
             f"{count['chaotic']} | {count['quasiperiodic']} | {count['unresolved']} | "
             f"{count['failed']} | {sum(bool(m['separation']) for m in ms)} | "
             f"{sum(bool(m['back_flank']) for m in ms)} | {lam:+.4f} | {r['seconds']:.0f} | "
             f"{r['sum_error']:.1e} |")
-    bins = ((0, 20), (20, 40), (40, 80), (80, 1e9))
-    every = [m for r in results for m in r["members"]]
-    lines += ["", "## Chaotic points / all points, by grade and pitch-line velocity", "",
-              "| grade Q | " + " | ".join(f"v >= {lo} m/s" if hi > 1e8 else f"{lo}-{hi} m/s"
-                                          for lo, hi in bins) + " |",
-              "|---|" + "---|" * len(bins)]
-    for q in range(RANGES["quality"][0], RANGES["quality"][1] + 1):
-        cells = []
-        for lo, hi in bins:
-            inside = [m for m in every if m["quality"] == q and lo <= m["v"] < hi]
-            cells.append(f"{sum(m['regime'] == 'chaotic' for m in inside)} / {len(inside)}")
-        lines.append(f"| {q} | " + " | ".join(cells) + " |")
-    flagged = [(r["pair"], m) for r in results for m in r["members"]
+    for kind in MODEL_LABELS:
+        every = [m for r in results if r["model"] == kind for m in r["members"]]
+        if not every:
+            continue
+        lines += ["", f"## {kind}: chaotic points / all points, by grade and pitch-line velocity",
+                  "", "| grade Q | " + " | ".join(_v_label(lo, hi) for lo, hi in V_BINS) + " |",
+                  "|---|" + "---|" * len(V_BINS)]
+        for q in range(RANGES["quality"][0], RANGES["quality"][1] + 1):
+            cells = []
+            for lo, hi in V_BINS:
+                inside = [m for m in every if m["quality"] == q and lo <= m["v"] < hi]
+                cells.append(f"{sum(m['regime'] == 'chaotic' for m in inside)} / {len(inside)}")
+            lines.append(f"| {q} | " + " | ".join(cells) + " |")
+    flagged = [(f"{r['model']}, {r['pair']}", m) for r in results for m in r["members"]
                if m["regime"] in ("chaotic", "quasiperiodic") or m["back_flank"]]
     if flagged:
         lines += ["", "## Points that are chaotic, quasi-periodic or touch the back flank", "",
-                  "| pair | N | v [m/s] | F_t/b [N/mm] | Q | TE [µm] | δ_st [µm] | ζ | j_bn [µm] | "
-                  "ν | B | η | λ1 ± s.e. | regime | back flank |",
+                  "| model, pair | N | v [m/s] | F_t/b [N/mm] | Q | TE [µm] | δ_st [µm] | ζ | "
+                  "j_bn [µm] | ν | B | η | λ1 ± s.e. | regime | back flank |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for pair, m in sorted(flagged, key=lambda pm: -pm[1]["lambda1"]):
             lines.append(
@@ -328,16 +373,21 @@ def write_markdown(results, paper_phys, paper_meas, summary, args, path):
                 f"{m['eta']:.1f} | {m['lambda1']:+.4f} ± {m['spread1']:.4f} | {m['regime']} | "
                 f"{m['back_flank']} |")
     lines += ["", "## Method", "",
-              "Each point: `SpurGearPair(...)` → `to_sato_model('trapezoidal')` (ISO 6336-1 "
-              "method B stiffness, `docs/physical.md`), zero initial state, "
+              "Each point: `SpurGearPair(...)` → `to_sato_model('trapezoidal')` and "
+              "`to_muller_model(key, teeth=z1)` (ISO 6336-1 method B stiffness, "
+              "`docs/physical.md`; the Müller runs take sections every z1 mesh periods, the "
+              "period of the pitch errors), zero initial state, "
               f"{args.transient} transient and {args.record} recorded mesh periods with the "
               "Lyapunov spectrum (QR every period, "
               f"{args.blocks} blocks), Tsit5 at rtol = atol = {TOL:g}; regime by "
               "`gearjax.classify`. Separation and back-flank contact: a 20-period trajectory "
               "(64 samples per period) after the recorded window, for members with contact "
-              "switches. The harmonic transmission error at mesh frequency stands for the "
-              "grade's base-pitch deviation (the Sato model has one excitation); a periodic "
-              "load fluctuation of the drive is not included (B0 = 1, no external harmonic).", ""]
+              "switches (separation: zero mesh force at a sample; back flank: negative load). In "
+              "the Sato runs a harmonic transmission error at mesh frequency of amplitude f_pb "
+              "stands for the grade (an upper estimate: real pitch deviations vary from tooth "
+              "to tooth); in the Müller runs the same f_pb bounds per-tooth pitch errors (one "
+              "fixed random pattern, uniform in ±f_pb). A periodic load fluctuation of the "
+              "drive is not included (B0 = 1, no external harmonic).", ""]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -350,22 +400,28 @@ def main(argv=None):
     p.add_argument("--blocks", type=int, default=10)
     p.add_argument("--seed", type=int, default=1994)
     p.add_argument("--pairs", default="small,large")
+    p.add_argument("--models", default="sato,muller", help="sato, muller or both")
     p.add_argument("--out", default=str(ROOT / "docs"), help="where the .md and .json go")
     p.add_argument("--figure", default=None, help="PNG path (default: OUT/realistic_gears.png)")
     p.add_argument("--progress", action="store_true")
     args = p.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     results = []
+    kinds = args.models.split(",")
+    for kind in kinds:
+        if kind not in MODEL_LABELS:
+            raise SystemExit(f"--models: unknown {kind!r}; allowed: {', '.join(MODEL_LABELS)}")
     for name in args.pairs.split(","):
         if name not in PAIRS:
             raise SystemExit(f"--pairs: unknown {name!r}; allowed: {', '.join(PAIRS)}")
-        pairs, rows = sample(name, args.members, rng)
-        r = run_pairs(name, pairs, rows, args)
-        results.append(r)
-        n_chaos = sum(m["regime"] == "chaotic" for m in r["members"])
-        print(f"{name}: {len(pairs)} points, {n_chaos} chaotic, "
-              f"{sum(bool(m['back_flank']) for m in r['members'])} back-flank, "
-              f"{r['seconds']:.0f} s", flush=True)
+        pairs, rows = sample(name, args.members, rng)  # the same points for both models
+        for kind in kinds:
+            r = run_pairs(name, pairs, rows, args, kind)
+            results.append(r)
+            n_chaos = sum(m["regime"] == "chaotic" for m in r["members"])
+            print(f"{kind}, {name}: {len(pairs)} points, {n_chaos} chaotic, "
+                  f"{sum(bool(m['back_flank']) for m in r['members'])} back-flank, "
+                  f"{r['seconds']:.0f} s", flush=True)
     paper_phys = paper_set_in_physical_terms()
     paper_meas = paper_set_measured(args)
     summary = summarise(results, paper_phys, paper_meas, args)
@@ -373,7 +429,8 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     (out / "realistic_gears.json").write_text(json.dumps(dict(
         settings=dict(members=args.members, transient=args.transient, record=args.record,
-                      blocks=args.blocks, seed=args.seed, tol=TOL, ranges=RANGES),
+                      blocks=args.blocks, seed=args.seed, tol=TOL, ranges=RANGES,
+                      models=kinds),
         summary_lines=summary, paper_set=dict(physical=paper_phys, measured=paper_meas),
         results=results), indent=1))
     write_markdown(results, paper_phys, paper_meas, summary, args, out / "realistic_gears.md")

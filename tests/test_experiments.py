@@ -43,18 +43,22 @@ def test_paper_claims_writes_a_row_per_case_and_keeps_finished_cases(tmp_path):
 def test_realistic_gears_maps_iso_ranges_and_reports(tmp_path):
     rg = _load("realistic_gears")
     assert rg.main(["--members", "4", "--transient", "10", "--record", "16", "--blocks", "2",
+                    "--models", "sato,muller",
                     "--pairs", "small", "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "realistic_gears.json").read_text())
-    (result,) = data["results"]
-    members = result["members"]
-    assert len(members) == 4
-    for m in members:
-        lo, hi = rg.RANGES["N"]
-        assert lo <= m["N"] <= hi and 3 <= m["quality"] <= 10
-        assert 0.03 <= m["zeta_phys"] <= 0.17
-        if m["ok"]:
-            assert np.isfinite(m["lambda1"])
-    assert result["sum_error"] < 1e-6
-    assert data["summary_lines"][0].startswith("Of 4 realistic")
+    assert [r["model"] for r in data["results"]] == ["sato", "muller"]
+    for result in data["results"]:
+        members = result["members"]
+        assert len(members) == 4
+        for m in members:
+            lo, hi = rg.RANGES["N"]
+            assert lo <= m["N"] <= hi and 3 <= m["quality"] <= 10
+            assert 0.03 <= m["zeta_phys"] <= 0.17
+            if m["ok"]:
+                assert np.isfinite(m["lambda1"])
+        assert result["sum_error"] < 1e-6  # Liouville: every spectrum sums to -2 zeta
+    # the Müller run takes sections every z1 = 20 periods (the pitch errors' period)
+    assert data["results"][1]["every"] == 20
+    assert "Of 4 realistic" in data["summary_lines"][0]
     assert (tmp_path / "realistic_gears.png").stat().st_size > 10_000
     assert "# Realistic spur gears" in (tmp_path / "realistic_gears.md").read_text()
