@@ -820,10 +820,9 @@ def write_fit_report(result: FitResult, out_dir, ts, te, *, name="fit"):
 
     **Returns:** `(json_path, png_path)`.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # A standalone Figure, not pyplot: the caller's backend (a notebook's inline one) and
+    # figure list stay as they were.
+    from matplotlib.figure import Figure
 
     ts = np.asarray(ts, dtype=np.float64)
     te = np.asarray(te, dtype=np.float64)
@@ -853,8 +852,8 @@ def write_fit_report(result: FitResult, out_dir, ts, te, *, name="fit"):
     }
     with open(json_path, "w") as handle:
         json.dump(report, handle, indent=2)
-    fig, (ax, axr) = plt.subplots(2, 1, figsize=(8, 5), sharex=True,
-                                  gridspec_kw={"height_ratios": [3, 1]})
+    fig = Figure(figsize=(8, 5))
+    ax, axr = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     ax.plot(ts, te, ".", ms=3, color="0.5", label="data")
     ax.plot(ts, result.te_fit, "-", lw=1, color="C0", label="fit")
     for t_seg in ts[np.searchsorted(ts, _segment_starts(result))][1:]:
@@ -869,7 +868,6 @@ def write_fit_report(result: FitResult, out_dir, ts, te, *, name="fit"):
     axr.set_ylabel("fit − data")
     fig.tight_layout()
     fig.savefig(png_path, dpi=120)
-    plt.close(fig)
     return json_path, png_path
 
 

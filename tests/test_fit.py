@@ -196,6 +196,23 @@ def test_write_fit_report(back_contact_fit, tmp_path):
         assert handle.read(8) == b"\x89PNG\r\n\x1a\n"
 
 
+def test_write_fit_report_leaves_the_matplotlib_backend_alone(back_contact_fit, tmp_path):
+    # It used to switch to Agg, which silenced plt.show() in a notebook from then on.
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    data, result = back_contact_fit
+    before = matplotlib.get_backend()
+    plt.switch_backend("svg")
+    try:
+        figures = plt.get_fignums()
+        write_fit_report(result, tmp_path, data.t, data.te)
+        assert matplotlib.get_backend() == "svg"
+        assert plt.get_fignums() == figures
+    finally:
+        plt.switch_backend(before)
+
+
 def test_progress_callback(back_contact_fit):
     data, _ = back_contact_fit
     seen = []
