@@ -52,7 +52,7 @@ if pd:
 print(f"c' = {pair.c_prime:.3f}, c_gamma_alpha = {pair.c_gamma_alpha:.3f} N/(mm um), "
       f"contact ratio {pair.contact_ratio:.3f}")
 params = pair.to_dimensionless()
-params"""),
+params"""),  # noqa: E501 (a long line in this notebook's code)
         ("code", """model = pair.to_sato_model()
 T = float(model.period)
 n = 20 if SMALL else 200
@@ -65,6 +65,151 @@ ax[0].plot(sec.ys[:, 0], sec.ys[:, 1], "k."); ax[0].set(xlabel="x", ylabel="v", 
 ax[1].plot(traj.ts, load); ax[1].set(xlabel="t", ylabel="k g(x, η)", title="dynamic load")
 print("separation:", bool(np.any(np.asarray(traj.ys[:, 0]) < 0)),
       "back flank:", bool(np.any(np.asarray(load) < 0)))"""),
+    ],
+    "sweeps_and_regime_maps.ipynb": [
+        ("md", "# Sweeps, bifurcation diagrams and regime maps\n\n`gj.sweep` integrates the "
+               "Poincaré section of every member of a parameter batch (vmapped in chunks, "
+               "sharded over all devices, checkpointed); `gj.regime_map` adds Lyapunov exponents "
+               "and classifies each member as periodic (with its period), quasi-periodic or "
+               "chaotic. The exact (event-located) Sato model at the paper's Fig. 1 set."),
+        ("code", SETUP + """
+import collections, glob, tempfile"""),
+        ("code", """model = gj.SatoModel(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)  # trapezoidal k
+n_transient, n_record = (150, 32) if SMALL else (300, 100)
+# nu swept at B = 3.5. Sweeps with the same swept names and shapes share one compilation, so
+# B is a one-value axis here like in the 2-D map below ({"nu": nus} alone works as well).
+params = gj.grid(nu=np.linspace(0.5, 3.0, 32 if SMALL else 1000), B=[3.5])
+opts = dict(solver=diffrax.Tsit5(), chunk_size=16 if SMALL else 128)  # tol 1e-9 by default
+ckpt = tempfile.mkdtemp(prefix="gearjax_sweep_")
+res = gj.sweep(model, params, np.zeros(2), n_transient, n_record, checkpoint=ckpt, **opts)
+codes, counts = np.unique(res.status, return_counts=True)
+print(f"{len(res)} members, {res.n_failed} failed;",
+      {gj.Status(int(c)).name: int(k) for c, k in zip(codes, counts)})
+print(f"solver steps per member: mean {res.num_steps.mean():.0f}, min {res.num_steps.min()}, "
+      f"max {res.num_steps.max()}; contact switches: mean {res.num_events.mean():.0f}")
+assert res.n_failed == 0 and np.all(res.ok)
+fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+for component in (0, 1):
+    gj.plot_bifurcation(res, "nu", component=component, ax=ax[component],
+                        s=3 if SMALL else 0.3)
+ax[0].set_title(f"ζ = 0.08, B = 3.5, B₀ = 1, η = 7: {n_record} section points after "
+                f"{n_transient} periods")
+plt.show()"""),
+        ("md", "Failed members (a nonzero `status`: step budget, root finder) would be NaN, "
+               "named in a warning and drawn as red crosses on the axis, never as data.\n\n"
+               "**Resume.** The checkpoint directory holds one file per finished chunk and a "
+               "manifest that fingerprints the sweep. Delete the last chunk (as if the run had "
+               "been interrupted) and rerun: the finished chunks are loaded, only the missing "
+               "one is integrated (same shapes: no recompilation), bit-identical. Another "
+               "sweep in the same directory is refused."),
+        ("code", """print(sorted(os.listdir(ckpt)))
+os.remove(sorted(glob.glob(os.path.join(ckpt, "chunk_*.npz")))[-1])
+resumed = gj.sweep(model, params, np.zeros(2), n_transient, n_record, checkpoint=ckpt, **opts)
+assert np.array_equal(resumed.ys, res.ys) and np.array_equal(resumed.status, res.status)
+try:
+    gj.sweep(model, params | {"B": params["B"] + 0.1}, np.zeros(2), n_transient, n_record,
+             checkpoint=ckpt, **opts)
+except ValueError as e:
+    print("refused:", e)"""),
+        ("md", "`gj.classify` labels the section points of each member. Without Lyapunov "
+               "exponents an aperiodic sequence stays *unresolved* (chaos cannot be told from a "
+               "slow transient by the points alone); the regime map below adds the exponents."),
+        ("code", """cls = gj.classify(res.ys, status=res.status, max_period=n_record // 2)
+labels = [f"period {p}" if c == gj.Regime.PERIODIC else gj.Regime(int(c)).name.lower()
+          for c, p in zip(np.asarray(cls.code), np.asarray(cls.period))]
+print(collections.Counter(labels).most_common())
+# ν = 0.5, far below the main resonance: the period-1 response.
+assert labels[0] == "period 1"
+assert not any(label == "failed" for label in labels)"""),
+        ("md", "**A 2-D map.** `gj.grid` is the outer product of parameter axes (the first "
+               "varies slowest), swept like any batch; `gj.plot_map` draws one number per "
+               "member: here the contact switches per mesh period (0: the teeth never "
+               "separate; separation and back-flank impacts make them)."),
+        ("code", """side = 6 if SMALL else 60
+grid = gj.grid(nu=np.linspace(1.0, 3.0, side), B=np.linspace(0.5, 5.0, side))
+res2 = gj.sweep(model, grid, np.zeros(2), n_transient, n_record, **opts)
+assert res2.n_failed == 0
+switches = res2.num_events / (n_transient + n_record)
+ax = gj.plot_map(res2, switches, label="contact switches per mesh period")
+plt.show()"""),
+        ("md", "**Regime map.** Per member: a transient, then the Lyapunov spectrum (tangent "
+               "maps by forward-mode AD of the exact flow) and the section points of the same "
+               "run; a member is chaotic when $\\lambda_1$ exceeds a threshold set by its "
+               "convergence estimate. The exponents of a gear model sum to $-2\\zeta$ exactly "
+               "(the flow contracts areas by $e^{-2\\zeta t}$), a check of every member."),
+        ("code", """side = 3 if SMALL else 30   # 30 x 30: several minutes on 2 CPU cores
+n_record_rm, n_lyap = (32, 64) if SMALL else (64, 300)
+rm = gj.regime_map(model, gj.grid(nu=np.linspace(1.0, 3.0, side), B=np.linspace(0.5, 5.0, side)),
+                   np.zeros(2), n_transient, n_record_rm, n_lyap, max_period=n_record_rm // 2,
+                   batch_size=9 if SMALL else 64)
+labels = [f"period {p}" if c == gj.Regime.PERIODIC else gj.Regime(int(c)).name.lower()
+          for c, p in zip(np.asarray(rm.code), np.asarray(rm.period))]
+print(collections.Counter(labels).most_common())
+assert np.all(np.asarray(rm.status) == gj.Status.SUCCESS)
+np.testing.assert_allclose(np.sum(np.asarray(rm.exponents), axis=1), -2 * 0.08, atol=1e-4)
+lam1 = np.asarray(rm.exponents)[:, 0]
+print("largest exponent: chaotic members", lam1[np.asarray(rm.code) == gj.Regime.CHAOTIC],
+      "; the others at most", lam1[np.asarray(rm.code) != gj.Regime.CHAOTIC].max())
+ax = gj.plot_regime_map(rm, title="ζ = 0.08, B₀ = 1, η = 7")
+plt.show()"""),
+    ],
+    "fitting_transmission_error.ipynb": [
+        ("md", "# Fitting the model to a transmission-error record\n\nA measured-like record "
+               "made from known parameters (with noise), written to CSV and read back as a "
+               "real measurement would be, then `gj.fit` (Levenberg–Marquardt on the exact, "
+               "event-located model, forward-mode derivatives) from a guess 20-40 % off, with "
+               "Gauss–Newton standard errors. The maths: `docs/fit.md`; the CSV format: "
+               "`docs/data.md`."),
+        ("code", SETUP + """
+import json, tempfile"""),
+        ("md", "Tooth separation every mesh period, no back-flank contact (so the backlash "
+               "$\\eta$ leaves no trace in the record and is not fitted); three mesh periods, "
+               "Gaussian noise of 1 % of the TE range."),
+        ("code", """true = dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0, contact_ratio=1.5)
+model = gj.SatoModel(**true)
+data = gj.synthetic_transmission_error(model, (0.5, 0.0), 3 * float(model.period),
+                                       n_samples=61 if SMALL else 301, noise=0.01,
+                                       key=jax.random.key(1))
+print(f"{len(data)} samples, noise std {data.noise_std:.4f}")
+out = tempfile.mkdtemp(prefix="gearjax_fit_")
+path = os.path.join(out, "te.csv")
+np.savetxt(path, np.column_stack([data.t, data.te, data.sigma]), delimiter=",",
+           header="t,te,sigma", comments="", fmt="%.17g")
+record = gj.load_transmission_error(path)   # time_scale=..., te_unit="um", ... for SI records
+assert np.array_equal(record.te, data.te) and np.array_equal(record.sigma, data.sigma)
+with open(path) as f:
+    print("".join(f.readlines()[:3]))"""),
+        ("code", """guess = dict(zeta=0.11, contact_ratio=1.3, B=2.6, B0=1.3)
+result = gj.fit(gj.SatoModel(**(true | guess)), record.t, record.te, tuple(guess),
+                sigma=record.sigma)
+print(f"converged {result.converged} in {result.n_steps} steps ({result.wall_time:.1f} s, "
+      f"compilation included); chi2/dof = {result.sigma2:.2f} with {result.dof} dof")
+print(f"{'':15s}{'true':>8s}{'guess':>8s}{'fit':>9s}{'± stderr':>10s}{'(fit-true)/se':>15s}")
+for name in result.names:
+    z = (result.params[name] - true[name]) / result.stderr[name]
+    print(f"{name:15s}{true[name]:8.3f}{guess[name]:8.3f}{result.params[name]:9.4f}"
+          f"{result.stderr[name]:10.4f}{z:15.2f}")
+    assert abs(z) < 4, name   # recovered within a few standard errors
+print("fitted initial state", result.y0, "(true: 0.5, 0)")
+assert result.converged
+assert 0.4 < result.sigma2 < 2.0   # the residuals match the noise level given by sigma"""),
+        ("code", """fig, ax = plt.subplots(2, 1, figsize=(9, 5), sharex=True,
+                       gridspec_kw={"height_ratios": [3, 1]})
+ax[0].plot(record.t, record.te, ".", ms=4, color="0.5", label="data")
+ax[0].plot(data.t, data.clean, "k--", lw=1, label="truth (noise-free)")
+ax[0].plot(result.ts, result.te_fit, "C0", lw=1.5, label="fit")
+ax[0].set_ylabel("transmission error x"); ax[0].legend()
+ax[1].plot(result.ts, result.residuals / record.sigma, ".", color="C3")
+ax[1].set(xlabel="t (dimensionless)", ylabel="residual / σ")
+plt.show()"""),
+        ("md", "`gj.write_fit_report` writes the estimates, standard errors, covariance and fit "
+               "statistics as JSON, and a PNG of data against fit."),
+        ("code", """json_path, png_path = gj.write_fit_report(result, out, record.t, record.te)
+with open(json_path) as f:
+    report = json.load(f)
+print(json_path, png_path)
+print({k: report[k] for k in ("params", "stderr", "rss", "dof", "converged")})
+assert report["params"] == result.params"""),
     ],
 }
 
