@@ -630,8 +630,10 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
     - `bounds`: `{name: (lower, upper)}` overriding the defaults (`zeta`, `nu`, `eta` > 0;
       `1 < contact_ratio < 2`; others unbounded); `None` for an open side.
     - `observation`: `"x"` (default), `"v"`, or `h(model, t, y)` vectorised over samples.
-    - `optimizer`: `"levenberg-marquardt"` (default, optimistix), `"gauss-newton"`
-      (optimistix), `"adam"` or `"lbfgs"` (optax). See `docs/fit.md` for the measurements.
+    - `optimizer`: `"levenberg-marquardt"` (default: Marquardt-scaled LM on the host, one
+      compiled residual-and-Jacobian call per step), `"optimistix-lm"`
+      (`optimistix.LevenbergMarquardt`), `"optimistix-gn"` (`optimistix.GaussNewton`), `"adam"`
+      or `"lbfgs"` (optax). See `docs/fit.md` for the measurements.
     - `max_steps`, `tol`: optimiser step budget and tolerance (optimistix: relative and absolute
       on the step and the residuals; optax: relative change of the loss).
     - `learning_rate`: for `"adam"`.
