@@ -76,6 +76,7 @@ class LyapunovResult(eqx.Module):
 
     @property
     def ok(self):
+        """`status == Status.SUCCESS` (a boolean array shaped like `status`)."""
         return self.status == Status.SUCCESS
 
 

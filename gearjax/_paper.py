@@ -48,6 +48,11 @@ SATO_CASES = (
               dict(zeta=0.02, eta=1.0, stiffness="trapezoidal", B=0.0),
               "the steady-state response is periodic"),
 )
+r"""The Sato-model parameter sets of the paper's Figs. 1-4 and two more (Sato et al.'s Fig. 6c, a
+constant load), in the order `paper_figures` draws them. Each is a `PaperCase` with `name` (the
+output file stem), `title`, `params` (overriding $\nu = 1.5$, $B = 3.5$, $B_0 = 1$,
+$\theta = 0$), `paper_says` (what the paper reads off the figure), and `model(**overrides)`
+giving its `SatoModel`."""
 
 
 def _plot_case(case, sec, traj_ts, traj_ys, load, path):

@@ -342,6 +342,7 @@ class SpurGearPair:
 
     @property
     def cos_beta(self) -> float:
+        r"""$\cos\beta$ of the helix angle $\beta$ (1 for a spur pair)."""
         return math.cos(math.radians(self.beta))
 
     @property

@@ -88,10 +88,12 @@ class SweepResult:
 
     @property
     def ok(self) -> np.ndarray:
+        """`(batch,)` booleans: the member's integration succeeded (`status == 0`)."""
         return self.status == Status.SUCCESS
 
     @property
     def n_failed(self) -> int:
+        """The number of failed members (nonzero `status`)."""
         return int(np.sum(~self.ok))
 
     def __len__(self):
