@@ -85,3 +85,13 @@ def test_the_docstring_check_can_fail():
     assert MAKE_API.own_doc(function) is None
     assert MAKE_API.own_doc(Documented.__dict__["bare"]) is None
     assert MAKE_API.own_doc(Documented) == "Written for it."
+
+
+def test_docs_index_lists_every_page():
+    docs = os.path.join(ROOT, "docs")
+    with open(os.path.join(docs, "README.md"), encoding="utf-8") as f:
+        index = f.read()
+    pages = sorted(p for p in os.listdir(docs) if p.endswith(".md") and p != "README.md")
+    assert "api.md" in pages
+    missing = [p for p in pages if f"]({p})" not in index]
+    assert not missing, f"docs/README.md does not link {missing}"
