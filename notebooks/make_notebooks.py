@@ -123,8 +123,8 @@ assert labels[0] == "period 1"
 assert not any(label == "failed" for label in labels)"""),
         ("md", "**A 2-D map.** `gj.grid` is the outer product of parameter axes (the first "
                "varies slowest), swept like any batch; `gj.plot_map` draws one number per "
-               "member: here the contact switches per mesh period (0: the teeth never "
-               "separate; separation and back-flank impacts make them)."),
+               "member: here the contact switches per mesh period, averaged over the whole run "
+               "(0: the teeth never separate; separation and back-flank impacts make them)."),
         ("code", """side = 6 if SMALL else 60
 grid = gj.grid(nu=np.linspace(1.0, 3.0, side), B=np.linspace(0.5, 5.0, side))
 res2 = gj.sweep(model, grid, np.zeros(2), n_transient, n_record, **opts)
@@ -147,9 +147,11 @@ labels = [f"period {p}" if c == gj.Regime.PERIODIC else gj.Regime(int(c)).name.l
 print(collections.Counter(labels).most_common())
 assert np.all(np.asarray(rm.status) == gj.Status.SUCCESS)
 np.testing.assert_allclose(np.sum(np.asarray(rm.exponents), axis=1), -2 * 0.08, atol=1e-4)
-lam1 = np.asarray(rm.exponents)[:, 0]
-print("largest exponent: chaotic members", lam1[np.asarray(rm.code) == gj.Regime.CHAOTIC],
-      "; the others at most", lam1[np.asarray(rm.code) != gj.Regime.CHAOTIC].max())
+lam1, chaotic = np.asarray(rm.exponents)[:, 0], np.asarray(rm.code) == gj.Regime.CHAOTIC
+for kind, mask in (("chaotic", chaotic), ("not chaotic", ~chaotic)):
+    if mask.any():
+        print(f"{kind}: {mask.sum()} members, λ1 in [{lam1[mask].min():.4f}, "
+              f"{lam1[mask].max():.4f}]")
 ax = gj.plot_regime_map(rm, title="ζ = 0.08, B₀ = 1, η = 7")
 plt.show()"""),
     ],
@@ -157,7 +159,7 @@ plt.show()"""),
         ("md", "# Fitting the model to a transmission-error record\n\nA measured-like record "
                "made from known parameters (with noise), written to CSV and read back as a "
                "real measurement would be, then `gj.fit` (Levenberg–Marquardt on the exact, "
-               "event-located model, forward-mode derivatives) from a guess 20-40 % off, with "
+               "event-located model, forward-mode derivatives) from a guess 13-38 % off, with "
                "Gauss–Newton standard errors. The maths: `docs/fit.md`; the CSV format: "
                "`docs/data.md`."),
         ("code", SETUP + """
