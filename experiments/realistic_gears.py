@@ -320,7 +320,8 @@ def write_markdown(results, paper_phys, paper_meas, summary, args, path):
     lines = ["# Realistic spur gears: chaos and back-flank impacts measured", "",
              "Written by `python experiments/realistic_gears.py` "
              f"(seed {args.seed}, {args.members} points per pair). Every number was measured by "
-             "that run.", "", "## Result", "", *summary, "", "## Ranges", "",
+             "that run.", "", "## Result", "", *summary, "",
+             "![regimes over speed ratio and grade](realistic_gears.png)", "", "## Ranges", "",
              "| quantity | range |", "|---|---|",
              f"| speed ratio N = n1/n_E1 | {RANGES['N'][0]} - {RANGES['N'][1]} |",
              f"| line load F_t/b [N/mm] | {RANGES['line_load'][0]:g} - "
@@ -402,7 +403,8 @@ def main(argv=None):
     p.add_argument("--pairs", default="small,large")
     p.add_argument("--models", default="sato,muller", help="sato, muller or both")
     p.add_argument("--out", default=str(ROOT / "docs"), help="where the .md and .json go")
-    p.add_argument("--figure", default=None, help="PNG path (default: OUT/realistic_gears.png)")
+    p.add_argument("--figure", default=None,
+                   help="PNG path (default: OUT/realistic_gears.png, beside the page)")
     p.add_argument("--progress", action="store_true")
     args = p.parse_args(argv)
     rng = np.random.default_rng(args.seed)
