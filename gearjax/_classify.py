@@ -508,7 +508,8 @@ def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, l
     c = np.array([cat[(int(a), int(b))] for a, b in zip(code, period)])
 
     if ax is None:
-        _, ax = plt.subplots()
+        # Constrained layout keeps the legend (outside the axes, on the right) in the figure.
+        _, ax = plt.subplots(layout="constrained")
     px = np.asarray(result.params[x])
     py = np.asarray(result.params[y]) if y is not None else np.zeros_like(px)
     axes = _grid_axes(px, py)

@@ -255,6 +255,11 @@ def test_plot_regime_map_categories_and_labels():
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == ["period 1", "period 2", "quasi-periodic", "chaotic", "failed"]
     assert ax.get_xlabel() == r"$\nu$" and ax.get_ylabel() == r"$B$"
+    # The legend sits right of the axes, inside the figure a plain savefig writes.
+    fig = ax.figure
+    fig.canvas.draw()
+    box = ax.get_legend().get_window_extent()
+    assert box.x1 <= fig.bbox.x1 + 0.5 and box.x0 >= ax.get_window_extent().x1
     mesh = ax.collections[0]
     # 3 x 2 cells, each coloured by its category (period 1 -> 0, ..., failed -> 4).
     np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(2, 3),
