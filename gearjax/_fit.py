@@ -507,6 +507,19 @@ class FitResult(eqx.Module):
     optimizer: str = eqx.field(static=True)
     wall_time: float
 
+    def summary(self) -> str:
+        """A compact text table: each fitted parameter with its standard error, then the fit's
+        quality (RSS, dof, sigma, continuity defect) and the work done."""
+        width = max(len(n) for n in self.names) if self.names else 4
+        lines = [f"{'param':<{width}}  {'value':>14}  {'std. error':>11}"]
+        for n in self.names:
+            lines.append(f"{n:<{width}}  {self.params[n]:>14.8g}  {self.stderr[n]:>11.3g}")
+        lines.append(f"rss = {self.rss:.4g}, dof = {self.dof}, sigma = "
+                     f"{np.sqrt(self.sigma2):.4g}, max gap = {self.max_gap:.2g}")
+        lines.append(f"{self.optimizer}: {self.n_steps} steps, converged = {self.converged}, "
+                     f"{self.wall_time:.2f} s")
+        return "\n".join(lines)
+
 
 # ---------------------------------------------------------------------------------------------
 # Input checks and initial guesses

@@ -111,6 +111,15 @@ def test_recovery_back_contact(back_contact_fit):
     _check_recovery(BACK_CONTACT, result)
     assert isinstance(result.model, SatoModel)
     assert float(result.model.eta) == result.params["eta"]
+    text = result.summary()
+    lines = text.splitlines()
+    assert len(lines) == 1 + len(result.names) + 2
+    for name, line in zip(result.names, lines[1:]):
+        value, se = (float(v) for v in line.split()[1:3])
+        assert line.split()[0] == name
+        assert value == pytest.approx(result.params[name], rel=1e-7)
+        assert se == pytest.approx(result.stderr[name], rel=1e-2)
+    assert f"dof = {result.dof}" in text and "converged = True" in text
 
 
 def test_recovery_chaotic_multiple_shooting():
