@@ -10,6 +10,7 @@ if __name__ == "__main__":
     quick = "--quick" in sys.argv
     for script, args in (("bench_solvers.py", ["--periods", "20", "--repeats", "1"] if quick
                           else []),
-                         ("bench_sweep.py", ["--quick"] if quick else [])):
+                         ("bench_sweep.py", ["--quick"] if quick else []),
+                         ("bench_regime_map.py", ["--quick"] if quick else [])):
         print(f"=== {script} ===", flush=True)
         subprocess.run([sys.executable, os.path.join(HERE, script), *args], check=True)
