@@ -139,9 +139,14 @@ def _solve(model, cfg, t0, t1, y0, args, with_event):
     if with_event and model.n_events > 0:
         # One scalar condition (Bisection needs a scalar): the smallest of the model's
         # conditions, all positive inside the current mode; which one crossed is read off
-        # the state at the event.
+        # the state at the event. Taken as the element at the argmin, not `jnp.min`: the JVP of
+        # `jnp.min` divides by the number of elements equal to the minimum, and XLA may round
+        # the conditions differently in the fused min and in that comparison, so that none
+        # compares equal and the event time's tangent becomes 0/0 = NaN (seen on the Müller
+        # model, whose conditions are small differences; optimistix then raised on the NaN).
         def cond(t, y, args, **kwargs):
-            return jnp.min(model.event_conditions(t, y, *args))
+            conds = model.event_conditions(t, y, *args)
+            return conds[jnp.argmin(conds)]
 
         # Bisection stops when the bracket is below atol + rtol*|t| AND |cond| < atol. The
         # second test must stay reachable in floating point late in long runs (at t ~ 2000 one
