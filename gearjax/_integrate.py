@@ -17,9 +17,9 @@ returns the interpolated state. For the implicit ESDIRK solvers (Kvaerno) that i
 cubic Hermite polynomial, whose error at rtol 1e-10 is around 1e-7 and would limit the whole
 integration. So, after an event is located at $t_e$, the segment is integrated once more from
 its start to exactly $t_e$ without the event (`refine_events=True`, the default for solvers
-whose dense output is not accurate enough: all but Tsit5 and Dopri5). Because the vector field is continuous
-across every contact switch, an error $\delta t$ in the switching time changes the solution
-only by $O(\delta t^2)$; what matters is the state at the switch, which polishing makes as
+whose dense output is not accurate enough: all but Tsit5 and Dopri5). Because the vector field is
+continuous across every contact switch, an error $\delta t$ in the switching time changes the
+solution only by $O(\delta t^2)$; what matters is the state at the switch, which polishing makes as
 accurate as the solver's tolerance.
 
 **No saltation.** The vector field is continuous in $x$ at $x = 0$ and $x = -\eta$ (only its
@@ -214,7 +214,10 @@ class _LoopState(eqx.Module):
 
 
 def _flow(model: AbstractGearModel, cfg: _Config, t0, t1, y0, mode0):
-    """Flow from `t0` to `t1` starting in contact mode `mode0`; returns (y1, mode1, status, stats)."""
+    """Flow from `t0` to `t1` starting in contact mode `mode0`.
+
+    Returns `(y1, mode1, status, stats)`.
+    """
     dtype = jnp.result_type(y0)
     t0 = jnp.asarray(t0, dtype)
     t1 = jnp.asarray(t1, dtype)
