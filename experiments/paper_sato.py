@@ -2,8 +2,9 @@
 
     python experiments/paper_sato.py --out figures
 
-Same as `python -m gearjax paper --out figures`. Writes one PNG per parameter set (Poincaré
-map, phase plane, dynamic load) and the numbers behind it as NPZ.
+Same as `python -m gearjax paper --cases fig1,fig2,fig3,fig4,sato6c,constant_load --out
+figures`. Writes one PNG per parameter set (Poincaré map, phase plane, dynamic load) and the
+numbers behind it as NPZ.
 """
 
 import argparse
@@ -23,7 +24,8 @@ def main():
     p.add_argument("--transient", type=int, default=300)
     p.add_argument("--record", type=int, default=2000)
     args = p.parse_args()
-    summary = gj.paper_figures(args.out, n_transient=args.transient, n_record=args.record)
+    summary = gj.paper_figures(args.out, n_transient=args.transient, n_record=args.record,
+                               cases=gj.SATO_CASES)
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
     for name, s in summary.items():

@@ -50,7 +50,12 @@ from ._shooting import (
     PeriodicOrbit as PeriodicOrbit,
 )
 from ._sweep import grid as grid, sweep as sweep, SweepResult as SweepResult
-from ._paper import paper_figures as paper_figures, SATO_CASES as SATO_CASES
+from ._paper import (
+    MULLER_CASES as MULLER_CASES,
+    paper_figures as paper_figures,
+    PaperCase as PaperCase,
+    SATO_CASES as SATO_CASES,
+)
 from .plot import plot_bifurcation as plot_bifurcation, plot_map as plot_map
 from ._status import SolveFailedError as SolveFailedError, Status as Status
 

@@ -21,12 +21,20 @@ def _cmd_paper(args):
     _setup_jax()
     import json
 
-    from ._paper import paper_figures
+    from ._paper import PAPER_CASES, paper_figures
 
-    summary = paper_figures(args.out, n_transient=args.transient, n_record=args.record,
-                            rtol=args.rtol, atol=args.tol)
+    try:
+        summary = paper_figures(args.out, n_transient=args.transient, n_record=args.record,
+                                n_phase=args.phase, rtol=args.rtol, atol=args.tol,
+                                solver=_solver(args.solver), cases=args.cases or PAPER_CASES)
+    except ValueError as e:
+        raise SystemExit(f"error: {e}")
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
+    for name, s in summary.items():
+        print(f"{name:14s} load in [{s['min_load']:.2f}, {s['max_load']:.2f}]  "
+              f"separation={s['separation']}  back-flank={s['back_contact']}  "
+              f"distinct section points={s['distinct_section_points']}  {s['seconds']:.0f} s")
     print(f"wrote {len(summary)} figures to {args.out}")
     return 0
 
@@ -87,8 +95,17 @@ def _build_model(kind, settings):
     if kind == "sato":
         return gj.SatoModel(**params)
     if kind == "muller":
-        if not hasattr(gj, "MullerModel"):
-            raise SystemExit("the Müller model is not available in this version")
+        # Random pitch errors from the command line: --set f_pi=2 --set z=17 --set seed=0.
+        for name in ("z", "seed"):
+            if name in params:
+                value = params[name]
+                if not (isinstance(value, float) and value.is_integer()):
+                    raise SystemExit(f"--set {name}={value}: allowed an integer")
+                params[name] = int(value)
+        if "seed" in params:
+            import jax
+
+            params["key"] = jax.random.key(params.pop("seed"))
         return gj.MullerModel(**params)
     raise SystemExit(f"--model {kind!r}: allowed sato, muller")
 
@@ -142,15 +159,10 @@ def _cmd_sweep(args):
 def _distinct_points(ys, tol=1e-5):
     import numpy as np
 
-    out = np.zeros(ys.shape[0])
-    for i, pts in enumerate(ys):
-        if not np.all(np.isfinite(pts)):
-            out[i] = np.nan
-            continue
-        scale = tol * (1 + np.max(np.abs(pts)))
-        rounded = np.unique(np.round(pts / scale), axis=0)
-        out[i] = rounded.shape[0]
-    return out
+    from ._paper import distinct_points
+
+    return np.array([distinct_points(pts, tol) if np.all(np.isfinite(pts)) else np.nan
+                     for pts in ys])
 
 
 def _initial_guess(model, args):
@@ -316,6 +328,13 @@ def build_parser():
     pp.add_argument("--record", type=int, default=2000, help="Poincaré points per figure")
     pp.add_argument("--rtol", type=float, default=1e-10)
     pp.add_argument("--tol", "--atol", dest="tol", type=float, default=1e-10)
+    pp.add_argument("--phase", type=int, default=40,
+                    help="mesh periods in the phase-plane and dynamic-load panels")
+    pp.add_argument("--solver", default="kvaerno5", help=", ".join(_SOLVERS))
+    # Names only (importing gearjax here would start JAX before _setup_jax sets XLA_FLAGS).
+    pp.add_argument("--cases", default=None,
+                    help="comma-separated cases (default: all): fig1, fig2, fig3, fig4, sato6c, "
+                         "constant_load (Sato); fig5, fig6, fig7, fig8, random_pitch (Müller)")
     pp.set_defaults(func=_cmd_paper)
 
     ps = sub.add_parser("sweep", help="Poincaré sections over a parameter range (NPZ + PNG)")

@@ -22,14 +22,17 @@ def test_paper_command_writes_every_figure(tmp_path):
     out = _cli("paper", "--out", str(tmp_path), "--transient", "3", "--record", "6")
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert set(summary) == {"fig1", "fig2", "fig3", "fig4", "sato6c", "constant_load"}
+    assert set(summary) == {"fig1", "fig2", "fig3", "fig4", "sato6c", "constant_load",
+                            "fig5", "fig6", "fig7", "fig8", "random_pitch"}
     for name in summary:
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
         with np.load(tmp_path / f"{name}.npz") as z:
-            assert z["poincare"].shape == (6, 2) and np.all(np.isfinite(z["poincare"]))
+            # random_pitch: round(6 / 4) points every z = 17 periods.
+            n = 2 if name == "random_pitch" else 6
+            assert z["poincare"].shape == (n, 2) and np.all(np.isfinite(z["poincare"]))
             assert z["load"].shape == z["t"].shape
-    # Fig. 2: the paper reports back-flank contact (negative dynamic load).
-    assert summary["fig2"]["min_load"] < 0
+    # Figs. 2 and 8: the paper reports back-flank contact (negative dynamic load).
+    assert summary["fig2"]["min_load"] < 0 and summary["fig8"]["min_load"] < 0
 
 
 def test_sweep_command(tmp_path):
