@@ -170,13 +170,13 @@ def _section_label(p):
 
 def _plot_case(case, model, sections, traj_ts, traj_ys, load, path):
     """The paper's panels: one (a) per section, (b) phase plane, (c) dynamic load."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # A standalone Figure (no pyplot, no backend switch): plt.show() in a notebook that calls
+    # paper_figures keeps working.
+    from matplotlib.figure import Figure
 
     n_sec = len(sections)
-    fig, axes = plt.subplots(1, n_sec + 2, figsize=(5 * (n_sec + 2), 4.6))
+    fig = Figure(figsize=(5 * (n_sec + 2), 4.6))
+    axes = fig.subplots(1, n_sec + 2)
     for i, (p, pts) in enumerate(sections.items()):
         ax = axes[i]
         tag = "(a)" if n_sec == 1 else f"(a{i + 1})"
@@ -200,7 +200,6 @@ def _plot_case(case, model, sections, traj_ts, traj_ys, load, path):
     fig.suptitle(f"{case.title}: {_describe(case, model)}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _model_fields(model):

@@ -228,8 +228,16 @@ def test_paper_command_on_fig8_at_a_tiny_size(cli, tmp_path):
 
 
 def test_paper_random_pitch_sections_every_z_and_every_period(tmp_path):
-    summary = gj.paper_figures(tmp_path, cases=["random_pitch"], n_transient=1, n_record=4,
-                               n_phase=1, solver=TSIT5, progress=False)
+    import matplotlib
+
+    backend = matplotlib.get_backend()
+    matplotlib.use("svg")  # paper_figures must not switch the caller's backend
+    try:
+        summary = gj.paper_figures(tmp_path, cases=["random_pitch"], n_transient=1, n_record=4,
+                                   n_phase=1, solver=TSIT5, progress=False)
+        assert matplotlib.get_backend() == "svg"
+    finally:
+        matplotlib.use(backend)
     case = gj.MULLER_CASES[-1]
     assert case.name == "random_pitch" and case.sections == (17, 1)
     model = case.model()
