@@ -325,8 +325,11 @@ def _cmd_lyapunov(args):
         model = _build_model(args.model, _parse_set(args.set))
         res = gj.lyapunov_spectrum(model, np.zeros(2), args.transient, args.periods,
                                    solver=_solver(args.solver), rtol=args.rtol, atol=args.rtol)
-        sec = gj.poincare(model, np.zeros(2), args.transient, 64, solver=_solver(args.solver),
-                          rtol=args.rtol, atol=args.rtol)
+        # Sections every period of the excitation: z mesh periods for a Müller model with
+        # pitch errors on z teeth, else one.
+        every = int(getattr(model, "error_period", 1))
+        sec = gj.poincare(model, np.zeros(2), -(-args.transient // every), 64, every=every,
+                          solver=_solver(args.solver), rtol=args.rtol, atol=args.rtol)
         cls = gj.classify(np.asarray(sec.ys)[None], np.asarray(res.exponents)[None],
                           np.asarray(res.spread)[None])
     except (ValueError, RuntimeError) as e:
@@ -335,7 +338,7 @@ def _cmd_lyapunov(args):
                 spread=np.asarray(res.spread).tolist(), sum=float(res.sum),
                 minus_two_zeta=-2 * float(model.zeta),
                 regime=gj.Regime(int(np.asarray(cls.code)[0])).name,
-                period=int(np.asarray(cls.period)[0]))
+                period=int(np.asarray(cls.period)[0]) * every, section_every=every)
     _print_and_save(info, args.out, "lyapunov.json")
     return 0
 

@@ -202,6 +202,15 @@ def test_cli_orbit_and_lyapunov_muller(cli, tmp_path, capsys):
     assert np.all(np.abs(np.array(lyap["exponents"]) - floquet) < 5.0 / (60 * T))
     assert "exponents" in capsys.readouterr().out
 
+    # Pitch errors on 17 teeth: the response locks to the excitation's period 17 T, longer than
+    # classify's max_period of 16 sections; the command takes sections every 17 T.
+    assert cli(["lyapunov", *settings, "--set", "f_pi=0.2", "--set", "z=17", "--set", "seed=0",
+                "--transient", "150", "--periods", "60", "--solver", "tsit5",
+                "--out", str(tmp_path)]) == 0
+    lyap = json.loads((tmp_path / "lyapunov.json").read_text())
+    assert lyap["section_every"] == 17
+    assert lyap["regime"] == "PERIODIC" and lyap["period"] == 17
+
 
 # -- the paper's figures --------------------------------------------------------------------------
 
