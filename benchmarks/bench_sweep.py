@@ -115,6 +115,9 @@ def main(argv=None):
     ap.add_argument("--nu", type=float, nargs=2, default=(0.5, 3.0))
     ap.add_argument("--scipy-subset", type=int, default=6)
     ap.add_argument("--skip-default", action="store_true", help="skip the default-config run")
+    ap.add_argument("--default-subset", type=int, default=128,
+                    help="run the default configuration (Kvaerno5, ~30x slower per member) on "
+                         "this many evenly spread members and scale (0: all)")
     ap.add_argument("--quick", action="store_true", help="n=64, 40+10 periods")
     args = ap.parse_args(argv)
     if args.quick:
@@ -124,23 +127,25 @@ def main(argv=None):
     model = gj.SatoModel(nu=1.5, stiffness=LAW, **PARAMS)
     rows = {}
 
-    def timed_sweep(label, **kw):
+    def timed_sweep(label, values=nus, **kw):
         t = time.perf_counter()
-        warm = gj.sweep(model, {"nu": nus[: kw.get("chunk_size") or len(nus)]}, np.zeros(2),
-                        0, args.record, rtol=args.tol, atol=args.tol, progress=False,
-                        warn_failed=False, **kw)
+        warm = gj.sweep(model, {"nu": values[: kw.get("chunk_size") or len(values)]},
+                        np.zeros(2), 0, args.record, rtol=args.tol, atol=args.tol,
+                        progress=False, warn_failed=False, **kw)
         warm_s = time.perf_counter() - t
         t = time.perf_counter()
-        res = gj.sweep(model, {"nu": nus}, np.zeros(2), args.transient, args.record,
+        res = gj.sweep(model, {"nu": values}, np.zeros(2), args.transient, args.record,
                        rtol=args.tol, atol=args.tol, progress=False, **kw)
         run_s = time.perf_counter() - t
         # The warm-up ran record/(transient+record) of the work of one chunk: remove it.
-        chunk = kw.get("chunk_size") or len(nus)
-        compile_s = warm_s - run_s * (args.record / n_periods) * min(1.0, chunk / len(nus))
-        rows[label] = dict(seconds=run_s, compile=max(compile_s, 0.0), result=res)
-        print(f"  {label}: {run_s:.1f} s (+ ~{compile_s:.1f} s compile), "
+        chunk = kw.get("chunk_size") or len(values)
+        compile_s = warm_s - run_s * (args.record / n_periods) * min(1.0, chunk / len(values))
+        scaled = run_s * len(nus) / len(values)
+        rows[label] = dict(seconds=scaled, compile=max(compile_s, 0.0), result=res)
+        print(f"  {label}: {scaled:.1f} s (+ ~{compile_s:.1f} s compile), "
               f"{res.n_failed} failed, steps/member mean {res.num_steps.mean():.0f} "
               f"max {res.num_steps.max()}", flush=True)
+        del warm
         return res
 
     print(f"devices: {len(jax.devices())} x {jax.devices()[0].platform}; N = {args.n}, "
@@ -148,13 +153,18 @@ def main(argv=None):
     best = timed_sweep("gearjax best (Tsit5, one chunk, sharded)", solver=diffrax.Tsit5(),
                        chunk_size=len(nus))
     if not args.skip_default:
-        timed_sweep("gearjax default (Kvaerno5 + Newton)")
+        if args.default_subset and args.default_subset < args.n:
+            idx = np.linspace(0, args.n - 1, args.default_subset).astype(int)
+            timed_sweep(f"gearjax default (Kvaerno5 + Newton), {args.default_subset} members "
+                        "scaled", values=nus[idx])
+        else:
+            timed_sweep("gearjax default (Kvaerno5 + Newton)")
 
     # scipy loop on a subset (evenly spread), scaled.
     sub = np.linspace(0, args.n - 1, args.scipy_subset).astype(int)
     T = 2 * np.pi / nus
     t = time.perf_counter()
-    ref_sub = [sato_reference(nu=nus[i], law=LAW, y0=(0.0, 0.0),
+    _ref_sub = [sato_reference(nu=nus[i], law=LAW, y0=(0.0, 0.0),
                               ts=T[i] * np.arange(args.transient, n_periods), rtol=args.tol,
                               atol=args.tol, **PARAMS) for i in sub]
     scipy_s = (time.perf_counter() - t) * args.n / len(sub)
