@@ -51,6 +51,8 @@ EXPECTED = {
     "fig2": (None, "separation and back-flank contact (negative load) despite the big backlash"),
     "fig3": ("chaotic", "chaos, arising from separation, with the rectangular stiffness (2.5)"),
     "fig4": ("chaotic", "chaos, as Fig. 3, with the sinusoidal stiffness (2.6)"),
+    "fig4_text": ("chaotic", "as Fig. 3 with the sinusoidal stiffness, under 'the conditions of "
+                             "Sato's Fig. 6c' (ζ = 0.02; the caption says 0.08)"),
     "sato6c": ("chaotic", "a complicated stroboscopic portrait (Sato's chaotic case)"),
     "constant_load": ("periodic", "the steady-state response is periodic"),
     "fig5": ("chaotic", "chaos in the Müller model"),
@@ -68,6 +70,11 @@ def cases(names=None):
     out = []
     for c in gj.SATO_CASES:
         out.append((c.name, c.title, c.model(), 1))
+        if c.name == "fig4":
+            # The caption of Fig. 4 gives zeta = 0.08 (MODELS.md follows it); the text says
+            # Figs. 3 and 4 use "the conditions of Sato's Fig. 6c", i.e. zeta = 0.02.
+            out.append(("fig4_text", "Fig. 4 read by the text (ζ = 0.02)",
+                        c.model(zeta=0.02), 1))
     for c in getattr(gj, "MULLER_CASES", ()):
         model = c.model()
         out.append((c.name, c.title, model, int(getattr(model, "error_period", 1))))
