@@ -46,23 +46,35 @@ TOLS = (1e-8, 1e-12)
 
 # What the paper claims of each set, and the regime that claim implies (None: no claim on the
 # regime, only on the load or contact).
+# What the paper claims of each set: (regime the claim implies or None, dynamic-load claim:
+# "negative" (back-flank contact), "nonnegative" or None, the statement).
 EXPECTED = {
-    "fig1": (None, "separation of the tooth mesh (the Poincaré map is drawn, its type not named)"),
-    "fig2": (None, "separation and back-flank contact (negative load) despite the big backlash"),
-    "fig3": ("chaotic", "chaos, arising from separation, with the rectangular stiffness (2.5)"),
-    "fig4": ("chaotic", "chaos, as Fig. 3, with the sinusoidal stiffness (2.6)"),
-    "fig4_text": ("chaotic", "as Fig. 3 with the sinusoidal stiffness, under 'the conditions of "
-                             "Sato's Fig. 6c' (ζ = 0.02; the caption says 0.08)"),
-    "sato6c": ("chaotic", "a complicated stroboscopic portrait (Sato's chaotic case)"),
-    "constant_load": ("periodic", "the steady-state response is periodic"),
-    "fig5": ("chaotic", "chaos in the Müller model"),
-    "fig6": ("chaotic", "more damping changes the map, the characteristic features of chaos "
-                        "remain"),
-    "fig7": ("chaotic", "the profile terms a, b cause no significant change (chaos remains)"),
-    "fig8": ("chaotic", "as Fig. 7 with back-flank contact (negative load)"),
-    "random_pitch": (None, "random pitch errors ±2: the graphs look like Figs. 5 and 8; whether "
-                           "this is chaos or the random excitation cannot be told"),
+    "fig1": (None, "nonnegative",
+             "separation of the tooth mesh; no back-flank contact ('only in Fig. 2c')"),
+    "fig2": (None, "negative",
+             "separation and back-flank contact (negative load) despite the big backlash"),
+    "fig3": ("chaotic", None,
+             "chaos, arising from separation, with the rectangular stiffness (2.5)"),
+    "fig4": ("chaotic", None, "chaos, as Fig. 3, with the sinusoidal stiffness (2.6)"),
+    "fig4_text": ("chaotic", None,
+                  "as Fig. 3 with the sinusoidal stiffness, under 'the conditions of Sato's "
+                  "Fig. 6c' (ζ = 0.02; the caption says 0.08)"),
+    "sato6c": ("chaotic", None, "a complicated stroboscopic portrait (Sato's chaotic case)"),
+    "constant_load": ("periodic", None, "the steady-state response is periodic"),
+    "fig5": ("chaotic", "nonnegative", "chaos in the Müller model (η = 100: no back flank)"),
+    "fig6": ("chaotic", "nonnegative",
+             "more damping changes the map, the characteristic features of chaos remain"),
+    "fig7": ("chaotic", "nonnegative",
+             "the profile terms a, b cause no significant change (chaos remains)"),
+    "fig8": ("chaotic", "negative",
+             "(chaos implied, as Figs. 5-7) with back-flank contact: negative load at η = 7"),
+    "random_pitch": (None, None,
+                     "random pitch errors ±2: the graphs look like Figs. 5 and 8; whether this "
+                     "is chaos or the random excitation cannot be told"),
 }
+# A block standard error of lambda1 above this (per unit time) means the blocks disagree: the
+# run is not stationary (typically a chaotic transient that ends on a periodic attractor).
+NONSTATIONARY = 5e-3
 
 
 def cases(names=None):
@@ -122,34 +134,49 @@ def run_case(name, title, model, every, args):
     base = measure(model, every, n_tr, n_rec, args.blocks, TOL, Y0S)
     tols = {tol: measure(model, every, n_tr, n_rec, args.blocks, tol, Y0S[:1]) for tol in TOLS}
     lo, hi = load_range(model, Y0S[0], n_tr, every, TOL)
-    members = []
-    for i, y0 in enumerate(Y0S):
-        members.append(dict(
-            y0=y0.tolist(), tol=TOL, ok=bool(base.ok[i]),
-            lambda1=float(base.exponents[i, 0]), lambda2=float(base.exponents[i, 1]),
-            spread1=float(base.spread[i, 0]), sum=float(base.exponents[i].sum()),
-            regime=regime_name(base.regime[i], base.period[i]),
-        ))
-    for tol, r in tols.items():
-        members.append(dict(
-            y0=Y0S[0].tolist(), tol=tol, ok=bool(r.ok[0]),
-            lambda1=float(r.exponents[0, 0]), lambda2=float(r.exponents[0, 1]),
-            spread1=float(r.spread[0, 0]), sum=float(r.exponents[0].sum()),
-            regime=regime_name(r.regime[0], r.period[0]),
-        ))
-    expected, says = EXPECTED.get(name, (None, ""))
+    def late(r, i):
+        """Period of the last quarter of the recorded points (does the run settle?)."""
+        pts = np.asarray(r.ys[i])
+        tail = pts[-max(len(pts) // 4, 4):]
+        c = gj.classify(tail, max_period=min(16, len(tail) // 2))
+        return regime_name(c.code, c.period) if int(c.code) == gj.Regime.PERIODIC \
+            else "aperiodic"
+
+    def entry(r, i, y0, tol):
+        return dict(
+            y0=list(y0), tol=tol, ok=bool(r.ok[i]),
+            lambda1=float(r.exponents[i, 0]), lambda2=float(r.exponents[i, 1]),
+            spread1=float(r.spread[i, 0]), sum=float(r.exponents[i].sum()),
+            regime=regime_name(r.regime[i], r.period[i]), late=late(r, i),
+        )
+
+    members = [entry(base, i, y0.tolist(), TOL) for i, y0 in enumerate(Y0S)]
+    members += [entry(r, 0, Y0S[0].tolist(), tol) for tol, r in tols.items()]
+    expected, load_claim, says = EXPECTED.get(name, (None, None, ""))
     main = members[0]
     regimes = sorted({m["regime"] for m in members})
-    if expected is None:
-        verdict = "no claim on the regime"
-    elif expected == "periodic":
-        verdict = "agrees" if main["regime"].startswith("period") else "DISAGREES"
-    else:
-        verdict = "agrees" if main["regime"] == expected else "DISAGREES"
+    parts = []
+    if expected is not None:
+        settled = main["late"] != "aperiodic"
+        if expected == "periodic":
+            ok = main["regime"].startswith("period") or settled
+            parts.append("regime agrees" if ok else "regime DISAGREES")
+        elif main["regime"] == expected:
+            parts.append("regime agrees")
+        elif main["regime"].startswith("period") or settled:
+            parts.append("regime DISAGREES" + ("" if main["regime"].startswith("period")
+                                               else f" (settles to {main['late']})"))
+        else:
+            parts.append("regime not resolved")
+    if load_claim is not None:
+        ok = (lo < 0) if load_claim == "negative" else (lo >= 0)
+        parts.append("load agrees" if ok else "load DISAGREES")
+    verdict = "; ".join(parts) if parts else "no claim to test"
     return dict(
         name=name, title=title, model=type(model).__name__, every=every,
         params={k: float(getattr(model, k)) for k in ("zeta", "nu", "B", "B0", "eta")},
-        paper_says=says, paper_regime=expected, verdict=verdict, members=members,
+        paper_says=says, paper_regime=expected, paper_load=load_claim, verdict=verdict,
+        members=members,
         regimes_over_variants=regimes, sensitive=len(regimes) > 1, min_load=lo, max_load=hi,
         n_transient_periods=n_tr * every, n_lyapunov_periods=n_rec * every,
         seconds=time.perf_counter() - t_start,
@@ -159,7 +186,14 @@ def run_case(name, title, model, every, args):
 def fmt_lambda(m):
     if not m["ok"]:
         return "failed"
-    return f"{m['lambda1']:+.4f} ± {m['spread1']:.4f}"
+    mark = "†" if m["spread1"] > NONSTATIONARY else ""
+    return f"{m['lambda1']:+.4f} ± {m['spread1']:.4f}{mark}"
+
+
+def fmt_regime(m):
+    if m["late"] == "aperiodic" or m["regime"] == m["late"]:
+        return m["regime"]
+    return f"{m['regime']} → {m['late']}"
 
 
 def realistic_section(path):
@@ -201,14 +235,23 @@ def write_markdown(results, args, path):
     ]
     for r in results:
         m = r["members"]
-        others = "; ".join(f"{fmt_lambda(x)} {x['regime']}" for x in m[1:len(Y0S)])
-        tols = "; ".join(f"{fmt_lambda(x)} {x['regime']}" for x in m[len(Y0S):])
+        others = "; ".join(f"{fmt_lambda(x)} {fmt_regime(x)}" for x in m[1:len(Y0S)])
+        tols = "; ".join(f"{fmt_lambda(x)} {fmt_regime(x)}" for x in m[len(Y0S):])
         lines.append(
             f"| {r['title']} | {r['model'].replace('Model', '')} | {r['paper_says']} | "
-            f"{fmt_lambda(m[0])} | {m[0]['regime']} | {others} | {tols} | "
+            f"{fmt_lambda(m[0])} | {fmt_regime(m[0])} | {others} | {tols} | "
             f"[{r['min_load']:.2f}, {r['max_load']:.2f}] | **{r['verdict']}** |"
         )
-    lines += ["", "## In words", ""]
+    lines += [
+        "",
+        f"† the block standard error exceeds {NONSTATIONARY:g}: the blocks disagree, the run is "
+        "not stationary (typically a chaotic transient that ends on a periodic attractor, or "
+        "the reverse); λ1 is then an average over two behaviours. \"A → period p\": the last "
+        "quarter of the recorded points is periodic with period p although the whole window "
+        "is not. The verdict is taken from the zero-state run at 1e-10; \"not resolved\" "
+        "means neither chaos nor a period was established by it.",
+        "",
+        "## In words", ""]
     for r in results:
         m = r["members"][0]
         sens = ("the regime depends on the initial state or tolerance "
@@ -217,7 +260,7 @@ def write_markdown(results, args, path):
         back = ("back-flank contact (negative load)" if r["min_load"] < 0
                 else "no back-flank contact")
         lines.append(f"- **{r['title']}** ({r['verdict']}): λ1 = {fmt_lambda(m)}, "
-                     f"{m['regime']}; {sens}; {back}.")
+                     f"{fmt_regime(m)}; {sens}; {back}.")
     lines += realistic_section(ROOT / "docs" / "realistic_gears.json")
     path.write_text("\n".join(lines) + "\n")
 
