@@ -196,6 +196,35 @@ def fmt_regime(m):
     return f"{m['regime']} → {m['late']}"
 
 
+def open_question_section(results):
+    """The paper's open question (random pitch errors: chaos or random excitation?), answered
+    from the random-pitch case's measurements."""
+    r = next((r for r in results if r["name"] == "random_pitch"), None)
+    if r is None:
+        return []
+    ms = [m for m in r["members"] if m["ok"]]
+    lam = [m["lambda1"] for m in ms]
+    chaotic = sum(m["regime"] == "chaotic" for m in ms)
+    lines = ["", "## The paper's open question: chaos, or the random excitation?", "",
+             "The paper adds random base-pitch errors f_pi = ±2 and cannot tell whether the "
+             "random look of its graphs is chaos or the random excitation. With the errors "
+             f"fixed per tooth of a wheel (z = {r['every']} teeth, one `jax.random` key) the "
+             f"excitation repeats every {r['every']} mesh periods: the system is deterministic "
+             "and periodically forced, and a positive Lyapunov exponent means chaos. Measured "
+             f"over {r['n_lyapunov_periods']} mesh periods: λ1 from {min(lam):+.4f} to "
+             f"{max(lam):+.4f} over {len(ms)} runs (4 initial states, 3 tolerances), "
+             f"{chaotic} of {len(ms)} classified chaotic (λ1 above 3 block standard errors). "]
+    if chaotic == len(ms):
+        lines[-1] += ("**Answer: the response is chaotic**, not merely a copy of the random "
+                      "excitation, for this draw of errors (other keys not tried). The "
+                      "stroboscopic section every z periods, on which a response that only "
+                      "followed the excitation would be a single point, is a scattered set.")
+    else:
+        lines[-1] += "The runs do not agree: the answer is not established by this run."
+    lines.append("")
+    return lines
+
+
 def realistic_section(path):
     if not path.exists():
         return ["", "## Gears built to ISO 6336 / DIN 3990", "",
@@ -261,6 +290,7 @@ def write_markdown(results, args, path):
                 else "no back-flank contact")
         lines.append(f"- **{r['title']}** ({r['verdict']}): λ1 = {fmt_lambda(m)}, "
                      f"{fmt_regime(m)}; {sens}; {back}.")
+    lines += open_question_section(results)
     lines += realistic_section(ROOT / "docs" / "realistic_gears.json")
     path.write_text("\n".join(lines) + "\n")
 
