@@ -56,6 +56,8 @@ class PaperCase:
     record_fraction: float = 1.0
 
     def model(self, **overrides):
+        """The case's model (`model_class`) with the paper's common values, the case's
+        parameters, then `overrides` (a `seed` becomes the `jax.random.key` of pitch errors)."""
         params = {**_COMMON, **self.params, **overrides}
         if "seed" in params:
             params["key"] = jax.random.key(params.pop("seed"))
@@ -108,6 +110,11 @@ MULLER_CASES = (
               "8; unclear whether the random look is chaos or the random kinematic excitation",
               MullerModel, sections=(_Z, 1), record_fraction=0.25),
 )
+r"""The Müller-model parameter sets of the paper's Figs. 5-8 ($\nu = 1.5$, $B = 3.5$,
+$B_0 = 1$), and the Fig. 8 set with random base-pitch errors $f_{pi} = \pm 2$ on $z = 17$ teeth
+(`jax.random.key(0)`), whose Poincaré sections are taken every $zT$ (the excitation's period)
+and every $T$. Each is a `PaperCase` like those of `SATO_CASES`; `model(**overrides)` gives its
+`MullerModel`."""
 
 PAPER_CASES = SATO_CASES + MULLER_CASES
 
