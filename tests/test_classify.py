@@ -12,13 +12,13 @@ from scipy.integrate import solve_ivp
 import gearjax
 from gearjax._classify import (
     Classification,
+    Regime,
+    RegimeMap,
     classify,
     plot_regime_map,
     product_grid,
-    Regime,
     regime_label,
     regime_map,
-    RegimeMap,
 )
 from gearjax._lyapunov import lyapunov_spectrum
 
@@ -181,6 +181,7 @@ def test_linear_response_is_period_one():
     np.testing.assert_allclose(np.sum(np.asarray(res.exponents), axis=1), -2 * zeta, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_regime_map_periodic_and_period_two():
     # Sinusoidal stiffness (the paper's Fig. 4 law, zeta = 0.08, eta = 7): at nu = 1.5 the
     # paper's B = 3.5 gives a period-2 orbit with contact loss, B = 1 a period-1 orbit.

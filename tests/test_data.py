@@ -8,7 +8,6 @@ import re
 import numpy as np
 import pytest
 
-
 _data = importlib.import_module("gearjax._data")
 load_transmission_error = _data.load_transmission_error
 TransmissionErrorData = _data.TransmissionErrorData

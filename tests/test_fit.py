@@ -122,6 +122,7 @@ def test_recovery_back_contact(back_contact_fit):
     assert f"dof = {result.dof}" in text and "converged = True" in text
 
 
+@pytest.mark.slow
 def test_recovery_chaotic_multiple_shooting():
     data = _data(CHAOTIC)
     assert data.clean.min() < -CHAOTIC["true"]["eta"]  # back-flank impacts: eta is observable
@@ -150,6 +151,7 @@ def _spread_check(case, realisations, require_converged=True):
         assert 0.5 < ratio < 2.0, (name, se, np.std(values, ddof=1))
 
 
+@pytest.mark.slow
 def test_stderr_matches_spread():
     # Same problem shape as test_recovery_separation: each fit reuses the compiled solve
     # (~0.6 s a fit). 20 realisations: with 8 the sample spread itself is too uncertain (seeds

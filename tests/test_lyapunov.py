@@ -148,6 +148,7 @@ def test_gear_sum_rule(name):
                                atol=1e-6, rtol=0)
 
 
+@pytest.mark.slow
 def test_gear_vmap_over_models_sum_rule():
     # The pure core vmaps over a batch of models (here damping ratios, with contact loss).
     base = GEAR_CASES["trapezoidal"]

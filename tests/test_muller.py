@@ -38,8 +38,8 @@ def periods(model, n, phase=0.0):
 # -- the Sato model is the special case a = b = 0, no pitch errors --------------------------
 
 
-@pytest.mark.parametrize("solver, tol", [(TSIT5, 1e-11), (None, 1e-10)],
-                         ids=["tsit5", "kvaerno5"])
+@pytest.mark.parametrize("solver, tol", [pytest.param(TSIT5, 1e-11, marks=pytest.mark.slow),
+                                         (None, 1e-10)], ids=["tsit5", "kvaerno5"])
 def test_equals_sato_rectangular_over_50_periods(solver, tol):
     muller = MullerModel(**SWITCHING, contact_ratio=1.5)
     sato = gj.SatoModel(**SWITCHING, stiffness="rectangular", contact_ratio=1.5)

@@ -43,6 +43,7 @@ def reference_flow(model, y0, t1):
 # -- sweeps -----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_sweep_equals_loop_of_poincare_calls_every_z_periods():
     # Strongly damped: rounding differences between the vmapped and the single solves (XLA
     # fuses them differently) are not amplified. (At zeta = 0.08 the a = 0 member is chaotic
@@ -106,6 +107,7 @@ def test_periodic_orbit_monodromy_against_reference_fd(case):
 # -- continuation -------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_continuation_in_a_stays_on_periodic_orbits():
     model = gj.MullerModel(**DAMPED)
     orbit = gj.find_periodic_orbit(model, [0.52, 1.0], solver=TSIT5)
@@ -154,6 +156,7 @@ def cli(monkeypatch):
     return _cli.main
 
 
+@pytest.mark.slow
 def test_cli_sweep_muller_with_pitch_errors(cli, tmp_path):
     assert cli(["sweep", "--model", "muller", "--param", "a=0:20:3", "--set", "zeta=0.08",
                 "--set", "b=2", "--set", "f_pi=2", "--set", "z=3", "--set", "seed=0",
@@ -180,6 +183,7 @@ def test_cli_rejects_bad_muller_input(cli, tmp_path):
         cli(["paper", "--cases", "fig1,fig9", "--out", str(tmp_path)])
 
 
+@pytest.mark.slow
 def test_cli_orbit_and_lyapunov_muller(cli, tmp_path, capsys):
     settings = ["--model", "muller", "--set", "zeta=0.2", "--set", "a=20", "--set", "b=2"]
     assert cli(["orbit", *settings, "--guess", "0.52,1.0", "--solver", "tsit5",
@@ -215,6 +219,7 @@ def test_cli_orbit_and_lyapunov_muller(cli, tmp_path, capsys):
 # -- the paper's figures --------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_paper_command_on_fig8_at_a_tiny_size(cli, tmp_path):
     assert cli(["paper", "--cases", "fig8", "--transient", "3", "--record", "4", "--phase",
                 "2", "--solver", "tsit5", "--out", str(tmp_path)]) == 0
@@ -236,6 +241,7 @@ def test_paper_command_on_fig8_at_a_tiny_size(cli, tmp_path):
     assert s["back_contact"] == bool(load.min() < 0)
 
 
+@pytest.mark.slow
 def test_paper_random_pitch_sections_every_z_and_every_period(tmp_path):
     import matplotlib
 

@@ -121,6 +121,7 @@ def _plain_solve(model, y0, t1, tol):
     return np.asarray(sol.ys[-1])
 
 
+@pytest.mark.slow
 def test_error_falls_with_tolerance_with_events_and_stalls_without():
     model = paper_model("fig1")
     t1 = 5 * float(model.period)
@@ -188,6 +189,7 @@ def test_jacfwd_of_one_period_matches_reference_finite_differences():
     assert abs(np.linalg.det(J) - np.exp(-2 * 0.08 * T)) < 1e-8
 
 
+@pytest.mark.slow
 def test_vmap_over_parameters_equals_loop():
     base = paper_model("fig1")
     nus = jnp.array([1.3, 1.5, 1.7])

@@ -214,6 +214,7 @@ def test_monodromy_against_reference_fd(case):
 # Unstable orbits, self-consistency
 
 
+@pytest.mark.slow
 def test_unstable_orbit_past_period_doubling():
     """At the paper's Fig. 1 set the period-1 orbit is unstable (multiplier -1.41)."""
     zeta = 0.08
@@ -245,6 +246,7 @@ def test_unstable_orbit_past_period_doubling():
                                atol=1e-8)
 
 
+@pytest.mark.slow
 def test_period_two_orbit_returns_to_itself():
     """The stable period-2 orbit between the first two period doublings (zeta = 0.14)."""
     zeta = 0.14

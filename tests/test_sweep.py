@@ -34,6 +34,7 @@ def test_sweep_equals_loop_of_poincare_calls():
         np.testing.assert_allclose(res.ts[i], np.asarray(sec.ts), rtol=1e-15)
 
 
+@pytest.mark.slow
 def test_sweep_of_smoothed_model_and_default_solver():
     model = gj.SatoModel(**BASE, smoothing=0.05)
     res = gj.sweep(model, {"zeta": np.array([0.05, 0.1])}, np.zeros(2), 1, 2, progress=False)
@@ -69,6 +70,7 @@ def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum():
     assert gj.Regime.PERIODIC in res.regime.tolist()
 
 
+@pytest.mark.slow
 def test_sweep_with_lyapunov_every_two_periods_and_round_trip(tmp_path):
     model = gj.SatoModel(**LYAP_BASE)
     kw = dict(solver=diffrax.Tsit5(), progress=False)
@@ -157,6 +159,7 @@ def run(devices, checkpoint=None):
 """
 
 
+@pytest.mark.slow
 def test_sharded_equals_unsharded_on_forced_host_devices():
     body = """
 assert len(jax.devices()) == 2, jax.devices()
