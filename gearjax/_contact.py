@@ -2,13 +2,15 @@ r"""Backlash (dead-zone) contact laws, exact and smoothed.
 
 Reference: Dyk, Krupa, Osiński (1994), Eq. (2.3); Sato et al. (1991).
 
-$$g(x, \eta) = \begin{cases} x & x \ge 0 \\ 0 & -\eta < x < 0 \\ x + \eta & x \le -\eta \end{cases}$$
+$$g(x, \eta) = \begin{cases} x & x \ge 0 \\ 0 & -\eta < x < 0 \\
+  x + \eta & x \le -\eta \end{cases}$$
 
 The exact integrator never evaluates `g` by the value of `x`: it carries the contact *region*
 (0: back flank, `x <= -eta`; 1: separated; 2: drive flank, `x >= 0`) and uses the region's linear
 law, switching regions at located events. The smoothed law
 
-$$g_\delta(x,\eta) = \delta\,\mathrm{softplus}(x/\delta) - \delta\,\mathrm{softplus}(-(x+\eta)/\delta)$$
+$$g_\delta(x,\eta) = \delta\,\mathrm{softplus}(x/\delta)
+  - \delta\,\mathrm{softplus}(-(x+\eta)/\delta)$$
 
 is $C^\infty$ and satisfies $|g_\delta - g| \le \delta \ln 2$.
 """
@@ -30,7 +32,8 @@ def backlash_in_region(x, eta, region):
 
 
 def smooth_backlash(x, eta, delta):
-    r"""$g_\delta(x,\eta) = \delta\,\mathrm{softplus}(x/\delta) - \delta\,\mathrm{softplus}(-(x+\eta)/\delta)$."""
+    r"""$g_\delta(x,\eta) = \delta\,\mathrm{softplus}(x/\delta)
+    - \delta\,\mathrm{softplus}(-(x+\eta)/\delta)$."""
     return delta * jax.nn.softplus(x / delta) - delta * jax.nn.softplus(-(x + eta) / delta)
 
 

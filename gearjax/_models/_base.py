@@ -55,7 +55,8 @@ def check_parameter(name, value, *, low=-math.inf, high=math.inf, low_open=False
 
 
 class AbstractGearModel(eqx.Module):
-    r"""A forced one-degree-of-freedom gear-mesh model $x'' + 2\zeta x' + F(t, x) = B_0 + B\cos(\nu t + \theta)$.
+    r"""A forced one-degree-of-freedom gear-mesh model
+    $x'' + 2\zeta x' + F(t, x) = B_0 + B\cos(\nu t + \theta)$.
 
     The integrator (`gearjax.flow`) splits time into *segments*: each segment lies within one
     smooth *piece* of one mesh period (between time breakpoints of the mesh stiffness) and within
@@ -111,7 +112,8 @@ class AbstractGearModel(eqx.Module):
 
     @abc.abstractmethod
     def segment_vector_field(self, t, y, mode, piece, t_period) -> Float[Array, " 2"]:
-        """The smooth vector field of one segment (mode, piece of the period starting at t_period)."""
+        """The smooth vector field of one segment (contact mode `mode`, piece `piece` of the
+        period starting at `t_period`)."""
 
     @abc.abstractmethod
     def event_conditions(self, t, y, mode, piece, t_period) -> Float[Array, " events"]:
