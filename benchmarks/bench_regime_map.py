@@ -39,6 +39,9 @@ def main(argv=None):
     ap.add_argument("--periods", type=int, default=300, help="periods with tangents")
     ap.add_argument("--loop-subset", type=int, default=8)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--checkpoint", default=None,
+                    help="directory for resumable chunks (a long map loses no finished work; a "
+                         "resumed run's time covers only the chunks it computed)")
     args = ap.parse_args(argv)
     if args.quick:
         args.n, args.transient, args.periods, args.loop_subset = 8, 30, 40, 2
@@ -55,7 +58,8 @@ def main(argv=None):
     gj.sweep(model, {k: v[:chunk] for k, v in grid.items()}, np.zeros(2), 0, args.periods, **kw)
     warm = time.perf_counter() - t
     t = time.perf_counter()
-    res = gj.sweep(model, grid, np.zeros(2), args.transient, args.periods, **kw)
+    res = gj.sweep(model, grid, np.zeros(2), args.transient, args.periods,
+                   checkpoint=args.checkpoint, **kw)
     sweep_s = time.perf_counter() - t
     counts = {gj.Regime(c).name.lower(): int((res.regime == c).sum())
               for c in np.unique(res.regime)}
@@ -77,8 +81,10 @@ def main(argv=None):
         (f"gearjax sweep(lyapunov, classify), {args.n}x{args.n}, sharded", sweep_s, 1.0),
         (f"loop of lyapunov_spectrum ({len(idx)} members, scaled to {n})", loop_s,
          loop_s / sweep_s),
-        ("gearjax, 200 x 200 (extrapolated from the measured grid)", per * 40000, None),
     ]
+    if args.n < 200:
+        rows.append(("gearjax, 200 x 200 (extrapolated from the measured grid)", per * 40000,
+                     None))
     print(f"{'configuration':66s} {'time [s]':>10s} {'ratio':>8s}")
     for label, sec, ratio in rows:
         print(f"{label:66s} {sec:10.1f} {'' if ratio is None else f'{ratio:8.2f}'}")
