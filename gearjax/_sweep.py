@@ -209,27 +209,29 @@ def _to_host(x):
 def _lyapunov_section(model, cfg, y0, n_transient, n_record, every, t0, n_blocks):
     """Poincaré points as `poincare_points` and, over the recorded window of
     `n_record * every` mesh periods, the Lyapunov spectrum (tangent map of each mesh period by
-    `jax.jacfwd` of the event-located flow, QR every period). Returns `(PoincareSection,
-    exponents, spread)`."""
+    `jax.jacfwd` of the event-located flow, QR every period). Returns `((ts, ys, status,
+    stats), exponents, spread)`."""
     dtype = y0.dtype
     period = model.period
     t0 = jnp.asarray(t0, dtype)
     mode0 = model.initial_mode(t0, y0)
     carry = (y0, mode0, jnp.zeros((), jnp.int32), FlowStats.zeros())
 
+    # Period boundaries computed as in `poincare_points` (t0 + i T, not t + T): the same
+    # floating-point section times.
     def plain(i, c):
-        t = t0 + jnp.asarray(i).astype(dtype) * period
-        return _masked_flow(model, cfg, t, t + period, *c)
+        i = jnp.asarray(i).astype(dtype)
+        return _masked_flow(model, cfg, t0 + i * period, t0 + (i + 1) * period, *c)
 
     carry = jax.lax.fori_loop(0, n_transient * every, plain, carry)
     n = y0.shape[0]
 
     def tangent(c, i):
         y, mode, status, stats, Q = c
-        t = t0 + i * period
 
         def one(z):
-            y1, mode1, status1, stats1 = _masked_flow(model, cfg, t, t + period, z, mode, status,
+            y1, mode1, status1, stats1 = _masked_flow(model, cfg, t0 + i * period,
+                                                      t0 + (i + 1) * period, z, mode, status,
                                                       stats)
             return y1, (y1, mode1, status1, stats1)
 
@@ -323,8 +325,10 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     - `lyapunov`: also compute each member's Lyapunov spectrum over the recorded window
       (`n_record * every` mesh periods, QR re-orthonormalisation every mesh period, on the same
       trajectory as the points; see `lyapunov_spectrum`) with its block spread over `n_blocks`
-      blocks. Costs about 2-3x the plain sweep (forward-mode tangents). The points are those of
-      the plain sweep (same operations on the primal).
+      blocks. Costs about 2-3x the plain sweep (forward-mode tangents). With `every = 1` the
+      points are those of the plain sweep (the same primal operations); with `every > 1` the
+      flow restarts at every mesh period instead of every section, which moves the points by
+      rounding only (tested to 1e-12 on a damped set).
     - `classify`: add `regime` and `period` from `gearjax.classify` (the points, and the
       exponents when `lyapunov=True`); `max_period` (capped at `n_record // 2`) and
       `period_tol` are its `max_period` and `tol`.
