@@ -39,6 +39,9 @@ def main(argv=None):
     ap.add_argument("--periods", type=int, default=300, help="periods with tangents")
     ap.add_argument("--loop-subset", type=int, default=8)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--figure", default=None,
+                    help="also draw the λ1 map and the regime map to this PNG "
+                         "(docs/regime_map_200.png is --n 200)")
     ap.add_argument("--checkpoint", default=None,
                     help="directory for resumable chunks (a long map loses no finished work; a "
                          "resumed run's time covers only the chunks it computed)")
@@ -89,6 +92,33 @@ def main(argv=None):
     for label, sec, ratio in rows:
         print(f"{label:66s} {sec:10.1f} {'' if ratio is None else f'{ratio:8.2f}'}")
     print(f"compile + warm-up chunk: {warm:.1f} s; {res.n_failed} failed; regimes {counts}")
+    if args.figure:
+        draw(res, args.n, args.transient, args.periods, args.figure)
+
+
+def draw(res, n, transient, periods, path):
+    """λ1 over the grid (left) and the regime map (right)."""
+    import jax.numpy as jnp
+    from matplotlib.figure import Figure
+
+    from gearjax._classify import RegimeMap
+
+    cls = gj.classify(res.ys, res.exponents, res.spread, status=res.status,
+                      max_period=min(16, periods // 2))
+    names = tuple(res.params)
+    rm = RegimeMap({k: jnp.asarray(v) for k, v in res.params.items()}, cls.code, cls.period,
+                   cls.threshold, jnp.asarray(res.exponents), jnp.asarray(res.spread),
+                   jnp.asarray(res.status), jnp.asarray(res.ys), names)
+    fig = Figure(figsize=(16, 6.5), layout="constrained")
+    axes = fig.subplots(1, 2)
+    gj.plot_map(res, res.exponents[:, 0], "nu", "B", ax=axes[0],
+                label="largest Lyapunov exponent λ1", cmap="coolwarm", vmin=-0.12, vmax=0.12)
+    axes[0].set_title(f"λ1 (per unit time), {periods} periods after a {transient}-period "
+                      "transient")
+    gj.plot_regime_map(rm, ax=axes[1], title="regime (classify: period, quasi-periodic, chaotic)")
+    fig.suptitle(f"Sato model, exact: ζ = 0.08, B0 = 1, η = 7, trapezoidal k; {n} × {n} grid, "
+                 "Tsit5 at 1e-9")
+    fig.savefig(path, dpi=90)
 
 
 if __name__ == "__main__":
