@@ -282,7 +282,7 @@ def _regime_member(model, cfg, y0, n_transient, n_record, n_lyap, n_blocks, t0):
         sec = poincare_points(model, cfg, y0, n_transient, n_record, 1, t0)
         nan2 = jnp.full((2,), jnp.nan, dtype)
         return sec.ys, nan2, nan2, sec.status
-    result, ys, (y, mode, _, status) = _gear_run(model, cfg, y0, n_transient, n_lyap, n_blocks,
+    result, ys, (y, mode, _, status, _) = _gear_run(model, cfg, y0, n_transient, n_lyap, n_blocks,
                                                  t0)
     if n_record > n_lyap:
         period = model.period

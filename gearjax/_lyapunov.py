@@ -42,10 +42,11 @@ import numpy as np
 
 from ._custom_types import Array, Float, Int
 from ._integrate import (
+    FlowStats,
     _as_state,
     _check_state,
-    _flow,
     _is_concrete,
+    _masked_flow,
     _result_status,
     _warn_dtype,
     make_config,
@@ -121,67 +122,62 @@ def _finish(logs, status, tau, n_blocks) -> LyapunovResult:
 
 def _period_step(model, cfg, t, y, mode, status):
     """One mesh period of the flow without tangents, skipping members that already failed."""
-    failed = status != Status.SUCCESS
-    y_in = jnp.where(failed, jnp.zeros_like(y), y)
-    y1, mode1, st, _ = _flow(model, cfg, t, t + model.period, y_in, mode)
-    status1 = jnp.where(failed, status, st)
-    y1 = jnp.where(status1 == Status.SUCCESS, y1, jnp.nan)
+    y1, mode1, status1, _ = _masked_flow(model, cfg, t, t + model.period, y, mode, status,
+                                         FlowStats.zeros())
     return y1, mode1, status1
 
 
 def _gear_transient(model, cfg, y0, mode0, n_transient, t0):
+    """`n_transient` mesh periods without tangents; returns `(y, mode, status, stats)`. Period
+    boundaries are `t0 + iT` as in `poincare_points` (the same floating-point times)."""
     dtype = y0.dtype
     period = model.period
 
     def body(i, c):
-        y, mode, status = c
-        return _period_step(model, cfg, t0 + jnp.asarray(i).astype(dtype) * period, y, mode,
-                            status)
+        i = jnp.asarray(i).astype(dtype)
+        return _masked_flow(model, cfg, t0 + i * period, t0 + (i + 1) * period, *c)
 
-    return jax.lax.fori_loop(0, n_transient, body, (y0, mode0, jnp.zeros((), jnp.int32)))
+    carry0 = (y0, mode0, jnp.zeros((), jnp.int32), FlowStats.zeros())
+    return jax.lax.fori_loop(0, n_transient, body, carry0)
 
 
-def _gear_tangent_stage(model, cfg, y, mode, status, n_first, n_periods, t0):
+def _gear_tangent_stage(model, cfg, y, mode, status, stats, n_first, n_periods, t0):
     """`n_periods` periods with tangents from period index `n_first`; returns per-period logs,
-    the section states at the start of each period, and the final carry."""
+    the section states at the start of each period, and the final carry
+    `(y, mode, Q, status, stats)`."""
     dtype = y.dtype
     period = model.period
     n = y.shape[0]
 
     def body(carry, i):
-        y, mode, Q, status = carry
-        t = t0 + i * period
-        failed = status != Status.SUCCESS
-        y_in = jnp.where(failed, jnp.zeros_like(y), y)
+        y, mode, Q, status, stats = carry
 
         def one_period(z):
-            y1, mode1, st, _ = _flow(model, cfg, t, t + period, z, mode)
-            return y1, (y1, mode1, st)
+            out = _masked_flow(model, cfg, t0 + i * period, t0 + (i + 1) * period, z, mode,
+                               status, stats)
+            return out[0], out
 
-        J, (y1, mode1, st) = jax.jacfwd(one_period, has_aux=True)(y_in)
-        status1 = jnp.where(failed, status, st)
-        good = status1 == Status.SUCCESS
-        y1 = jnp.where(good, y1, jnp.nan)
+        J, (y1, mode1, status1, stats1) = jax.jacfwd(one_period, has_aux=True)(y)
         Q1, logs = _qr_logs(J, Q)
-        Q1 = jnp.where(good, Q1, jnp.eye(n, dtype=dtype))
-        return (y1, mode1, Q1, status1), (logs, y)
+        Q1 = jnp.where(status1 == Status.SUCCESS, Q1, jnp.eye(n, dtype=dtype))
+        return (y1, mode1, Q1, status1, stats1), (logs, y)
 
     idx = (n_first + jnp.arange(n_periods)).astype(dtype)
-    carry0 = (y, mode, jnp.eye(n, dtype=dtype), status)
+    carry0 = (y, mode, jnp.eye(n, dtype=dtype), status, stats)
     carry, (logs, ys) = jax.lax.scan(body, carry0, idx)
     return logs, ys, carry
 
 
 def _gear_run(model, cfg, y0, n_transient, n_periods, n_blocks, t0):
-    """Lyapunov run of a gear model; returns `(LyapunovResult, section states (N, 2), carry)`."""
+    """Lyapunov run of a gear model; returns `(LyapunovResult, section states (N, 2), carry)`
+    with `carry = (y, mode, Q, status, stats)` at the end."""
     dtype = y0.dtype
     t0 = jnp.asarray(t0, dtype)
     mode0 = model.initial_mode(t0, y0)
-    y, mode, status = _gear_transient(model, cfg, y0, mode0, n_transient, t0)
-    logs, ys, carry = _gear_tangent_stage(model, cfg, y, mode, status, n_transient, n_periods,
-                                          t0)
-    status = carry[3]
-    return _finish(logs, status, model.period, n_blocks), ys, carry
+    y, mode, status, stats = _gear_transient(model, cfg, y0, mode0, n_transient, t0)
+    logs, ys, carry = _gear_tangent_stage(model, cfg, y, mode, status, stats, n_transient,
+                                          n_periods, t0)
+    return _finish(logs, carry[3], model.period, n_blocks), ys, carry
 
 
 def lyapunov_points(model: AbstractGearModel, cfg, y0, n_transient: int, n_periods: int,

@@ -34,8 +34,8 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from ._compat import shard_map_compatible
-from ._integrate import FlowStats, _check_state, _masked_flow, make_config, poincare_points
-from ._lyapunov import _finish, _qr_logs
+from ._integrate import _check_state, make_config, poincare_points
+from ._lyapunov import _finish, _gear_tangent_stage, _gear_transient
 from ._models._base import AbstractGearModel
 from ._status import Status
 
@@ -208,42 +208,16 @@ def _to_host(x):
 
 def _lyapunov_section(model, cfg, y0, n_transient, n_record, every, t0, n_blocks):
     """Poincaré points as `poincare_points` and, over the recorded window of
-    `n_record * every` mesh periods, the Lyapunov spectrum (tangent map of each mesh period by
-    `jax.jacfwd` of the event-located flow, QR every period). Returns `((ts, ys, status,
-    stats), exponents, spread)`."""
+    `n_record * every` mesh periods, the Lyapunov spectrum (the tangent stage of
+    `lyapunov_spectrum`: `jax.jacfwd` of the event-located flow, QR every period). Returns
+    `((ts, ys, status, stats), exponents, spread)`."""
     dtype = y0.dtype
     period = model.period
     t0 = jnp.asarray(t0, dtype)
     mode0 = model.initial_mode(t0, y0)
-    carry = (y0, mode0, jnp.zeros((), jnp.int32), FlowStats.zeros())
-
-    # Period boundaries computed as in `poincare_points` (t0 + i T, not t + T): the same
-    # floating-point section times.
-    def plain(i, c):
-        i = jnp.asarray(i).astype(dtype)
-        return _masked_flow(model, cfg, t0 + i * period, t0 + (i + 1) * period, *c)
-
-    carry = jax.lax.fori_loop(0, n_transient * every, plain, carry)
-    n = y0.shape[0]
-
-    def tangent(c, i):
-        y, mode, status, stats, Q = c
-
-        def one(z):
-            y1, mode1, status1, stats1 = _masked_flow(model, cfg, t0 + i * period,
-                                                      t0 + (i + 1) * period, z, mode, status,
-                                                      stats)
-            return y1, (y1, mode1, status1, stats1)
-
-        J, (y1, mode1, status1, stats1) = jax.jacfwd(one, has_aux=True)(y)
-        J = jnp.where(status1 == Status.SUCCESS, J, jnp.eye(n, dtype=dtype))
-        Q1, logs = _qr_logs(J, Q)
-        return (y1, mode1, status1, stats1, Q1), (logs, y)
-
-    idx = (n_transient * every + jnp.arange(n_record * every)).astype(dtype)
-    (_, _, status, stats, _), (logs, ys) = jax.lax.scan(
-        tangent, (*carry, jnp.eye(n, dtype=dtype)), idx
-    )
+    y, mode, status, stats = _gear_transient(model, cfg, y0, mode0, n_transient * every, t0)
+    logs, ys, (_, _, _, status, stats) = _gear_tangent_stage(
+        model, cfg, y, mode, status, stats, n_transient * every, n_record * every, t0)
     lyap = _finish(logs, status, period, n_blocks)
     ts = t0 + (n_transient + jnp.arange(n_record)).astype(dtype) * (period * every)
     return (ts, ys[::every], status, stats), lyap.exponents, lyap.spread
