@@ -10,29 +10,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from reference_muller import MullerParams, mesh_force, muller_reference
+from paper_params import COMMON, MULLER_SETS, muller_params, muller_ref, period, section_times
+from reference_muller import mesh_force
 
 import gearjax as gj
 from gearjax._models.muller import MullerModel, torques_to_excitation
 
+# Every comparison with the reference builds the model and the reference from the same literal
+# dictionary (tests/paper_params.py), never from the model's stored fields.
 TSIT5 = diffrax.Tsit5()
-PAPER = dict(nu=1.5, B=3.5, B0=1.0)
-FIG8 = dict(PAPER, zeta=0.02, eta=7.0, a=20.0, b=2.0)
+PAPER = dict(COMMON)
+FIG8 = MULLER_SETS["fig8"]
 # Drive, free and back-flank contact, yet not chaotic: rounding differences stay ~1e-12 over 50
 # periods (with the paper's Fig. 3 set they grow to 1e-5, chaos amplifying rounding).
 SWITCHING = dict(PAPER, zeta=0.08, eta=1.0)
-
-
-def params_of(model: MullerModel) -> MullerParams:
-    return MullerParams(
-        float(model.zeta), float(model.nu), float(model.B), float(model.B0), float(model.eta),
-        float(model.contact_ratio), float(model.a), float(model.b),
-        np.asarray(model.pitch_errors), np.asarray(model.pair_stiffness), float(model.theta),
-    )
-
-
-def periods(model, n, phase=0.0):
-    return float(model.period) * (np.arange(n + 1) + phase)
+# Five literal pitch errors (jax.random.uniform(key(3), (5,), -2, 2), rounded to 1e-4).
+ERRORS5 = (1.4616, -0.1872, -1.0458, -1.1831, -0.7305)
 
 
 # -- the Sato model is the special case a = b = 0, no pitch errors --------------------------
@@ -44,7 +37,7 @@ def test_equals_sato_rectangular_over_50_periods(solver, tol):
     muller = MullerModel(**SWITCHING, contact_ratio=1.5)
     sato = gj.SatoModel(**SWITCHING, stiffness="rectangular", contact_ratio=1.5)
     # Eight samples a period, off the breakpoints (test_sampling_on_period_starts: t = nT).
-    ts = float(muller.period) * (np.arange(50 * 8 + 1) + 0.3) / 8
+    ts = period(SWITCHING) * (np.arange(50 * 8 + 1) + 0.3) / 8
     kw = dict(ts=ts, solver=solver, rtol=tol, atol=tol)
     a = gj.simulate(muller, jnp.zeros(2), ts[-1], **kw)
     b = gj.simulate(sato, jnp.zeros(2), ts[-1], **kw)
@@ -61,7 +54,7 @@ def test_equals_sato_on_the_chaotic_fig3_set_over_10_periods():
     p = dict(PAPER, zeta=0.02, eta=7.0)
     muller = MullerModel(**p, contact_ratio=1.4)
     sato = gj.SatoModel(**p, stiffness="rectangular", contact_ratio=1.4)
-    ts = periods(muller, 10, phase=0.7)
+    ts = section_times(p, 10, phase=0.7)
     a = gj.simulate(muller, jnp.zeros(2), ts[-1], ts=ts, solver=TSIT5, rtol=1e-11, atol=1e-11)
     b = gj.simulate(sato, jnp.zeros(2), ts[-1], ts=ts, solver=TSIT5, rtol=1e-11, atol=1e-11)
     assert np.max(np.abs(np.asarray(a.ys) - np.asarray(b.ys))) < 1e-10
@@ -74,7 +67,7 @@ def test_sampling_on_period_starts():
     # (measured 3e-13; without the short piece, by value up to t_II: 1e-9).
     muller = MullerModel(**SWITCHING)
     sato = gj.SatoModel(**SWITCHING, stiffness="rectangular")
-    ts = periods(muller, 50)
+    ts = section_times(SWITCHING, 50)
     a = gj.simulate(muller, jnp.zeros(2), ts[-1], ts=ts, solver=TSIT5, rtol=1e-11, atol=1e-11)
     b = gj.simulate(sato, jnp.zeros(2), ts[-1], ts=ts, solver=TSIT5, rtol=1e-11, atol=1e-11)
     assert np.max(np.abs(np.asarray(a.ys) - np.asarray(b.ys))) < 1e-10
@@ -89,7 +82,7 @@ def test_results_do_not_depend_on_eta_when_back_flank_never_touches(profile):
     ys = []
     for eta in (100.0, 1000.0):
         model = MullerModel(**PAPER, zeta=0.02, eta=eta, **profile)
-        ts = periods(model, 40, phase=0.3)
+        ts = section_times(PAPER, 40, phase=0.3)
         sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts, solver=TSIT5)
         ys.append(np.asarray(sol.ys))
         assert np.all(np.asarray(gj.dynamic_load(model, sol.ts, sol.ys)) >= 0)
@@ -99,7 +92,7 @@ def test_results_do_not_depend_on_eta_when_back_flank_never_touches(profile):
 
 def test_fig8_dynamic_load_goes_negative():
     model = MullerModel(**FIG8)
-    T = float(model.period)
+    T = period(FIG8)
     ts = np.linspace(0.0, 40 * T, 40 * 16 + 1)
     sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts, solver=TSIT5)
     load = np.asarray(gj.dynamic_load(model, sol.ts, sol.ys))
@@ -115,15 +108,9 @@ def test_fig8_dynamic_load_goes_negative():
 # -- against the independent scipy reference ----------------------------------------------
 
 
-def errors_model_for(zeta=0.02):
-    """The Fig. 8 set with random pitch errors (z = 5) and contact ratio 1.6."""
-    return MullerModel(**(FIG8 | dict(zeta=zeta)), contact_ratio=1.6, f_pi=2.0, z=5,
-                       key=jax.random.key(3))
-
-
-@pytest.fixture(scope="module")
-def errors_model():
-    return errors_model_for()
+def errors_set(zeta=0.02):
+    """The Fig. 8 set with five literal pitch errors and contact ratio 1.6."""
+    return FIG8 | dict(zeta=zeta, contact_ratio=1.6, pitch_errors=ERRORS5)
 
 
 # Fig. 8 + errors is chaotic: over 20 periods the errors grow from ~1e-10 (measured: Tsit5 at
@@ -135,9 +122,10 @@ def errors_model():
     ids=["fig8-tsit5", "fig8-kvaerno5", "damped-kvaerno5"],
 )
 def test_matches_scipy_reference_with_pitch_errors_and_profile(zeta, solver, tol, both_flanks):
-    model = errors_model_for(zeta)
-    ts = periods(model, 40) / 2  # 20 periods, at t = nT and nT + T/2
-    ref, n_switches = muller_reference(params_of(model), (0.0, 0.0), ts)
+    d = errors_set(zeta)
+    model = MullerModel(**d)
+    ts = section_times(d, 40) / 2  # 20 periods, at t = nT and nT + T/2
+    ref, n_switches = muller_ref(d, (0.0, 0.0), ts)
     sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts, solver=solver, rtol=tol, atol=tol)
     assert n_switches > 20
     load = np.asarray(gj.dynamic_load(model, sol.ts, sol.ys))
@@ -145,12 +133,13 @@ def test_matches_scipy_reference_with_pitch_errors_and_profile(zeta, solver, tol
     assert np.max(np.abs(np.asarray(sol.ys) - ref)) < 1e-7
 
 
-def test_mesh_force_matches_reference_by_value(errors_model):
+def test_mesh_force_matches_reference_by_value():
+    d = errors_set()
     rng = np.random.default_rng(0)
-    t = rng.uniform(0, 20 * float(errors_model.period), 400)
+    t = rng.uniform(0, 20 * period(d), 400)
     x = rng.uniform(-14, 10, 400)
-    force = np.asarray(errors_model.mesh_force(t, np.stack([x, np.zeros_like(x)], -1)))
-    p = params_of(errors_model)
+    force = np.asarray(MullerModel(**d).mesh_force(t, np.stack([x, np.zeros_like(x)], -1)))
+    p = muller_params(d)
     expected = np.array([mesh_force(p, ti, xi) for ti, xi in zip(t, x)])
     assert np.max(np.abs(force - expected)) < 1e-12
     assert np.any(force < 0) and np.any(force == 0) and np.any(force > 0)
@@ -160,12 +149,12 @@ def test_large_amplitude_with_close_pair_boundaries():
     # Two pairs whose drive boundaries are close (a, b small) crossed within one solver step at
     # |v| ~ 25: the case that needs the event hysteresis (without it switches were missed and
     # the trajectory blew up).
-    model = MullerModel(**PAPER, zeta=0.02, eta=7.0, a=2.0 * 2.25, b=0.2 * 1.5)
-    T = float(model.period)
+    d = dict(PAPER, zeta=0.02, eta=7.0, a=2.0 * 2.25, b=0.2 * 1.5)
+    T = period(d)
     y0 = np.array([9.5, 3.6])
-    ts = 141 * T + periods(model, 20, phase=0.3)
-    sol = gj.simulate(model, y0, ts[-1], ts=ts, t0=141 * T, solver=TSIT5)
-    ref, _ = muller_reference(params_of(model), y0, ts, t0=141 * T)
+    ts = section_times(d, 20, t0=141 * T, phase=0.3)
+    sol = gj.simulate(MullerModel(**d), y0, ts[-1], ts=ts, t0=141 * T, solver=TSIT5)
+    ref, _ = muller_ref(d, y0, ts, t0=141 * T)
     assert np.abs(ref[:, 0]).max() > 8
     assert np.max(np.abs(np.asarray(sol.ys) - ref)) < 1e-7
 
@@ -180,6 +169,9 @@ def test_pitch_errors_from_a_key_are_reproducible():
     c = MullerModel(**FIG8, f_pi=2.0, z=17, key=jax.random.key(43))
     ea, eb, ec = (np.asarray(m.pitch_errors) for m in (a, b, c))
     assert ea.shape == (17,) and a.z == 17 and a.error_period == 17
+    # The documented draw: uniform in [-f_pi, f_pi] from the key, one error per tooth.
+    drawn = jax.random.uniform(jax.random.key(42), (17,), minval=-2.0, maxval=2.0)
+    np.testing.assert_array_equal(ea, np.asarray(drawn))
     assert np.array_equal(ea, eb)
     assert not np.allclose(ea, ec)
     assert np.all(np.abs(ea) <= 2.0) and np.ptp(ea) > 1.0
@@ -191,7 +183,7 @@ def test_pitch_errors_from_a_key_are_reproducible():
 def test_tooth_n_mod_z_enters_at_period_n():
     errors = np.array([0.0, 3.0, 0.0])
     model = MullerModel(**PAPER, zeta=0.02, eta=7.0, pitch_errors=errors)
-    T = float(model.period)
+    T = period(PAPER)
     # In the single-contact zone only the pair that entered at the period start is in mesh:
     # with x = 0.5, in period n it pushes only when its tooth stands proud (n = 1 mod 3).
     for n in range(7):
@@ -243,21 +235,25 @@ def test_torques_to_excitation_as_printed():
 # -- the rest of the package -------------------------------------------------------------------
 
 
-def test_poincare_every_z_periods(errors_model):
-    z = errors_model.error_period
-    sec = gj.poincare(errors_model, jnp.zeros(2), 2, 4, every=z, solver=TSIT5, rtol=1e-11,
-                      atol=1e-11)
-    T = float(errors_model.period)
-    expected_ts = (2 + np.arange(4)) * z * T
+def test_poincare_every_z_periods_with_errors_drawn_from_a_key():
+    # Errors drawn by the model from a key; the reference gets the same draw, made here by
+    # jax.random from the literal f_pi, z and seed (not read from the model).
+    z, f_pi, seed = 5, 2.0, 3
+    d = errors_set() | dict(pitch_errors=None)
+    model = MullerModel(**(d | dict(f_pi=f_pi, z=z, key=jax.random.key(seed))))
+    assert model.error_period == z
+    drawn = np.asarray(jax.random.uniform(jax.random.key(seed), (z,), minval=-f_pi, maxval=f_pi))
+    sec = gj.poincare(model, jnp.zeros(2), 2, 4, every=z, solver=TSIT5, rtol=1e-11, atol=1e-11)
+    expected_ts = (2 + np.arange(4)) * z * period(d)
     assert np.allclose(np.asarray(sec.ts), expected_ts)
-    ref, _ = muller_reference(params_of(errors_model), (0.0, 0.0), expected_ts)
+    ref, _ = muller_ref(d | dict(pitch_errors=drawn), (0.0, 0.0), expected_ts)
     assert np.max(np.abs(np.asarray(sec.ys) - ref)) < 1e-7
 
 
 def test_vmap_over_a_equals_loop():
     model = MullerModel(**FIG8, f_pi=1.0, z=5, key=jax.random.key(1))
     values = jnp.asarray([0.0, 5.0, 20.0])
-    t1 = 6.3 * float(model.period)
+    t1 = 6.3 * period(FIG8)
 
     def one(a):
         y1, status, _ = gj.flow(eqx.tree_at(lambda m: m.a, model, a), 0.0, t1, jnp.zeros(2),
@@ -274,7 +270,7 @@ def test_vmap_over_a_equals_loop():
 
 def test_smoothed_model_converges_to_exact():
     exact = MullerModel(**SWITCHING, a=5.0, b=1.0)
-    ts = periods(exact, 5, phase=0.3)
+    ts = section_times(SWITCHING, 5, phase=0.3)
     ref = np.asarray(gj.simulate(exact, jnp.zeros(2), ts[-1], ts=ts, solver=TSIT5).ys)
     errs = []
     for delta in (1e-2, 1e-3):

@@ -6,52 +6,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from reference import (
-    backlash,
-    linear_steady_state,
-    rectangular_closed_form,
-    sato_reference,
-    stiffness,
-)
+from paper_params import SATO_SETS, period, rectangular_ref, sato_ref, section_times
+from reference import backlash, linear_steady_state, stiffness
 
 import gearjax as gj
 
-PAPER_SETS = {
-    "fig1": dict(zeta=0.08, eta=7.0, stiffness="trapezoidal"),
-    "fig2": dict(zeta=0.02, eta=14.0, stiffness="trapezoidal"),
-    "fig3": dict(zeta=0.02, eta=7.0, stiffness="rectangular"),
-    "fig4": dict(zeta=0.08, eta=7.0, stiffness="sinusoidal"),
-    "sato6c": dict(zeta=0.02, eta=7.0, stiffness="trapezoidal"),
-    "constant_load": dict(zeta=0.02, eta=1.0, stiffness="trapezoidal", B=0.0),
-}
 
-
-def paper_model(name, **kw):
-    p = dict(nu=1.5, B=3.5, B0=1.0) | PAPER_SETS[name] | kw
-    return gj.SatoModel(**p)
-
-
-def ref(model, y0, ts, t0=0.0, **kw):
-    return sato_reference(
-        float(model.zeta), float(model.nu), float(model.B), float(model.B0), float(model.eta),
-        float(model.theta), model.stiffness if model.stiffness != "constant" else float(model.k0),
-        float(model.contact_ratio), y0=np.asarray(y0, float), t0=t0, ts=np.asarray(ts), **kw,
-    )
-
-
-def periods(model, n, t0=0.0):
-    return t0 + float(model.period) * np.arange(n + 1)
+def paper_set(name, **kw):
+    """A literal parameter set (MODELS.md) with changes: the model and the reference are both
+    built from it (never from the model's stored fields)."""
+    return SATO_SETS[name] | kw
 
 
 # -- accuracy against the independent references -------------------------------------------
 
 
-@pytest.mark.parametrize("name", list(PAPER_SETS))
+@pytest.mark.parametrize("name", list(SATO_SETS))
 def test_paper_sets_match_scipy_reference_over_10_periods(name):
-    model = paper_model(name)
-    ts = periods(model, 10)
-    sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts, rtol=1e-10, atol=1e-10)
-    expected = ref(model, (0.0, 0.0), ts)
+    d = paper_set(name)
+    ts = section_times(d, 10)
+    sol = gj.simulate(gj.SatoModel(**d), jnp.zeros(2), ts[-1], ts=ts, rtol=1e-10, atol=1e-10)
+    expected = sato_ref(d, (0.0, 0.0), ts)
     err = np.max(np.abs(np.asarray(sol.ys) - expected))
     assert sol.status == gj.Status.SUCCESS
     assert sol.stats.num_events > 0 or name == "constant_load"
@@ -59,9 +34,10 @@ def test_paper_sets_match_scipy_reference_over_10_periods(name):
 
 
 def test_tsit5_and_dopri8_also_match_reference():
-    model = paper_model("fig3")
-    ts = periods(model, 10)
-    expected = ref(model, (0.0, 0.0), ts)
+    d = paper_set("fig3")
+    model = gj.SatoModel(**d)
+    ts = section_times(d, 10)
+    expected = sato_ref(d, (0.0, 0.0), ts)
     for solver in (diffrax.Tsit5(), diffrax.Dopri8()):
         sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts, solver=solver)
         assert np.max(np.abs(np.asarray(sol.ys) - expected)) < 1e-7
@@ -69,42 +45,43 @@ def test_tsit5_and_dopri8_also_match_reference():
 
 def test_non_chaotic_set_over_hundreds_of_periods():
     # Constant external load (B = 0): the paper says the steady response is periodic.
-    model = paper_model("constant_load")
-    ts = periods(model, 300)[::10]
-    sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts, solver=diffrax.Tsit5())
-    expected = ref(model, (0.0, 0.0), ts)
+    d = paper_set("constant_load")
+    ts = section_times(d, 300)[::10]
+    sol = gj.simulate(gj.SatoModel(**d), jnp.zeros(2), ts[-1], ts=ts, solver=diffrax.Tsit5())
+    expected = sato_ref(d, (0.0, 0.0), ts)
     assert np.max(np.abs(np.asarray(sol.ys) - expected)) < 1e-7
 
 
 def test_rectangular_law_matches_piecewise_closed_form():
     # Between switches the rectangular-law model is linear: an exact oracle without any ODE solver.
-    model = paper_model("fig3", zeta=0.05, eta=2.0)
-    ts = periods(model, 20)
-    exact, events = rectangular_closed_form(0.05, 1.5, 3.5, 1.0, 2.0, 0.0, 1.5, y0=(0.0, 0.0),
-                                            ts=ts, return_events=True)
-    sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts)
+    d = paper_set("fig3", zeta=0.05, eta=2.0)
+    ts = section_times(d, 20)
+    exact, events = rectangular_ref(d, (0.0, 0.0), ts, return_events=True)
+    sol = gj.simulate(gj.SatoModel(**d), jnp.zeros(2), ts[-1], ts=ts)
     assert len(events) > 10
     assert np.max(np.abs(np.asarray(sol.ys) - exact)) < 1e-8
 
 
 def test_linear_case_equals_closed_form_steady_state():
-    model = gj.SatoModel(zeta=0.05, nu=1.3, B=0.3, B0=1.0, eta=50.0, stiffness=1.0)
-    ts = periods(model, 10)
-    x0, v0 = linear_steady_state(0.05, 1.0, 1.3, 0.3, 1.0, 0.0, np.asarray([0.0]))
-    sol = gj.simulate(model, jnp.array([x0[0], v0[0]]), ts[-1], ts=ts)
-    x, v = linear_steady_state(0.05, 1.0, 1.3, 0.3, 1.0, 0.0, ts)
+    d = dict(zeta=0.05, nu=1.3, B=0.3, B0=1.0, eta=50.0, stiffness=1.0)
+    ts = section_times(d, 10)
+    args = (d["zeta"], d["stiffness"], d["nu"], d["B"], d["B0"], 0.0)
+    x0, v0 = linear_steady_state(*args, np.asarray([0.0]))
+    sol = gj.simulate(gj.SatoModel(**d), jnp.array([x0[0], v0[0]]), ts[-1], ts=ts)
+    x, v = linear_steady_state(*args, ts)
     err = np.max(np.abs(np.asarray(sol.ys) - np.stack([x, v], -1)))
     assert sol.stats.num_events == 0
     assert err < 1e-8, err
 
 
 def test_dynamic_load_is_k_times_g():
-    model = paper_model("fig2")
+    d = paper_set("fig2")
+    model = gj.SatoModel(**d)
     ts = np.linspace(0.0, 30.0, 301)
     sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts, solver=diffrax.Tsit5())
     ys = np.asarray(sol.ys)
     load = np.asarray(gj.dynamic_load(model, sol.ts, sol.ys))
-    expected = stiffness("trapezoidal", ts, 1.5, 1.5) * backlash(ys[:, 0], 14.0)
+    expected = stiffness(d["stiffness"], ts, d["nu"], 1.5) * backlash(ys[:, 0], d["eta"])
     np.testing.assert_allclose(load, expected, rtol=0, atol=1e-12)
     assert float(gj.dynamic_load(model, 0.0, jnp.array([-15.0, 0.0]))) < 0  # back flank
 
@@ -123,9 +100,10 @@ def _plain_solve(model, y0, t1, tol):
 
 @pytest.mark.slow
 def test_error_falls_with_tolerance_with_events_and_stalls_without():
-    model = paper_model("fig1")
-    t1 = 5 * float(model.period)
-    expected = ref(model, (0.0, 0.0), [0.0, t1])[-1]
+    d = paper_set("fig1")
+    model = gj.SatoModel(**d)
+    t1 = 5 * period(d)
+    expected = sato_ref(d, (0.0, 0.0), [0.0, t1])[-1]
     tols = np.array([1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12])
     err_events, err_plain = [], []
     for tol in tols:
@@ -149,13 +127,14 @@ def test_error_falls_with_tolerance_with_events_and_stalls_without():
 
 @pytest.mark.parametrize("law", ["trapezoidal", "rectangular"])
 def test_smoothed_error_falls_at_least_linearly_in_delta(law):
-    t1 = 3 * 2 * np.pi / 1.5
-    exact = np.asarray(gj.simulate(paper_model("fig1", stiffness=law), jnp.zeros(2), t1,
+    d = paper_set("fig1", stiffness=law)
+    t1 = 3 * period(d)
+    exact = np.asarray(gj.simulate(gj.SatoModel(**d), jnp.zeros(2), t1,
                                    solver=diffrax.Tsit5()).ys[-1])
     deltas = np.array([0.08, 0.04, 0.02, 0.01])
     errs = []
-    for d in deltas:
-        sm = paper_model("fig1", stiffness=law, smoothing=float(d))
+    for delta in deltas:
+        sm = gj.SatoModel(**paper_set("fig1", stiffness=law), smoothing=float(delta))
         y = np.asarray(gj.simulate(sm, jnp.zeros(2), t1, solver=diffrax.Tsit5()).ys[-1])
         errs.append(np.max(np.abs(y - exact)))
     slope = np.polyfit(np.log(deltas), np.log(errs), 1)[0]
@@ -176,22 +155,23 @@ def test_smoothed_backlash_bound():
 
 
 def test_jacfwd_of_one_period_matches_reference_finite_differences():
-    model = paper_model("fig1")
-    T = float(model.period)
+    d = paper_set("fig1")
+    model = gj.SatoModel(**d)
+    T = period(d)
     y0 = np.array([0.4, -0.8])  # this orbit crosses x = 0 within the period
     J = np.asarray(jax.jacfwd(lambda y: gj.flow(model, 0.0, T, y)[0])(jnp.asarray(y0)))
     h = 1e-5
-    Jfd = np.stack([(ref(model, y0 + h * e, [0.0, T])[-1] - ref(model, y0 - h * e, [0.0, T])[-1])
+    Jfd = np.stack([(sato_ref(d, y0 + h * e, [0.0, T])[-1] - sato_ref(d, y0 - h * e, [0.0, T])[-1])
                     / (2 * h) for e in np.eye(2)], axis=1)
-    _, events = ref(model, y0, [0.0, T], return_events=True)
+    _, events = sato_ref(d, y0, [0.0, T], return_events=True)
     assert len(events) >= 1
     np.testing.assert_allclose(J, Jfd, rtol=0, atol=1e-6)
-    assert abs(np.linalg.det(J) - np.exp(-2 * 0.08 * T)) < 1e-8
+    assert abs(np.linalg.det(J) - np.exp(-2 * d["zeta"] * T)) < 1e-8
 
 
 @pytest.mark.slow
 def test_vmap_over_parameters_equals_loop():
-    base = paper_model("fig1")
+    base = gj.SatoModel(**paper_set("fig1"))
     nus = jnp.array([1.3, 1.5, 1.7])
     T = 10.0
 
@@ -205,10 +185,10 @@ def test_vmap_over_parameters_equals_loop():
 
 
 def test_poincare_samples_are_the_states_at_multiples_of_T():
-    model = paper_model("fig4")
-    sec = gj.poincare(model, jnp.zeros(2), 3, 4, solver=diffrax.Tsit5())
-    ts = periods(model, 6)
-    expected = ref(model, (0.0, 0.0), ts)[3:7]
+    d = paper_set("fig4")
+    sec = gj.poincare(gj.SatoModel(**d), jnp.zeros(2), 3, 4, solver=diffrax.Tsit5())
+    ts = section_times(d, 6)
+    expected = sato_ref(d, (0.0, 0.0), ts)[3:7]
     assert sec.ys.shape == (4, 2)
     np.testing.assert_allclose(np.asarray(sec.ts), ts[3:7], rtol=1e-14)
     assert np.max(np.abs(np.asarray(sec.ys) - expected)) < 1e-7
@@ -242,7 +222,7 @@ def test_bad_parameters_raise_naming_the_parameter(kwargs, match):
 
 
 def test_bad_integration_input_raises():
-    model = paper_model("fig1")
+    model = gj.SatoModel(**paper_set("fig1"))
     with pytest.raises(ValueError, match="t1"):
         gj.simulate(model, jnp.zeros(2), 0.0)
     with pytest.raises(ValueError, match="t1"):
@@ -258,7 +238,7 @@ def test_bad_integration_input_raises():
 
 
 def test_failed_solve_is_reported_not_returned_as_numbers():
-    model = paper_model("fig1")
+    model = gj.SatoModel(**paper_set("fig1"))
     sol = gj.simulate(model, jnp.zeros(2), 20.0, max_steps=3, throw=False,
                       solver=diffrax.Tsit5())
     assert sol.status == gj.Status.MAX_STEPS
