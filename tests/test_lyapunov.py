@@ -1,8 +1,14 @@
 """Tests of `gearjax._lyapunov`: Lyapunov spectra by Benettin's method.
 
 Reference values (MODELS.md §5): Lorenz (sigma = 10, r = 28, b = 8/3) lambda = (0.906, 0, -14.57)
-with sum -(sigma + 1 + b) = -13.667; Ueda-Duffing x'' + 0.05 x' + x^3 = 7.5 cos t, lambda1 = 0.0999;
-every gear model of the x'' + 2 zeta x' + F(t, x) family sums to -2 zeta (trace of the Jacobian).
+with sum -(sigma + 1 + b) = -13.667; Ueda-Duffing x'' + 0.05 x' + x^3 = 7.5 cos t, lambda1 = 0.0999.
+
+Gear models are checked against the independent scipy reference (tests/reference_tangent.py):
+lambda1 on the paper's chaotic Fig. 1 set against the reference's own Benettin/QR estimate (FD
+one-period Jacobians of the reference flow), and the exponents on stable periodic orbits against
+ln|mu_i| / pT of the reference's FD monodromy.  That the exponents of every model of the
+x'' + 2 zeta x' + F(t, x) family sum to -2 zeta is kept as an identity of the tangent maps (the
+trace of the Jacobian), not as a check of an exponent: it holds for any force law.
 
 Run lengths were measured (docs/lyapunov.md): Lorenz over 5000 time units at tol 1e-9 gives
 lambda1 = 0.910 +- 0.002 (block standard error), within the 0.01 asked; Ueda over 5000 forcing
@@ -17,9 +23,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from reference import period as ref_period
+from reference import sato_reference
+from reference_tangent import refine_orbit, sato_lyapunov, sato_monodromy, sato_period_map
 
 import gearjax
-from gearjax._integrate import flow, make_config, poincare
+from gearjax._integrate import make_config, poincare
 from gearjax._lyapunov import (
     LyapunovResult,
     lyapunov_points,
@@ -128,24 +137,63 @@ def test_ode_failure_is_a_status():
 # gear models
 
 
-GEAR_CASES = {
-    "trapezoidal": gearjax.SatoModel(0.08, 1.5, 3.5, 1.0, 7.0),
-    "trapezoidal-smoothed": gearjax.SatoModel(0.08, 1.5, 3.5, 1.0, 7.0, smoothing=0.05),
-    "rectangular": gearjax.SatoModel(0.02, 1.5, 3.5, 1.0, 7.0, stiffness="rectangular"),
-    "rectangular-smoothed": gearjax.SatoModel(0.02, 1.5, 3.5, 1.0, 7.0, stiffness="rectangular",
-                                              smoothing=0.05),
+GEAR_SETS = {
+    "trapezoidal": dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0),
+    "trapezoidal-smoothed": dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0, smoothing=0.05),
+    "rectangular": dict(zeta=0.02, nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="rectangular"),
+    "rectangular-smoothed": dict(zeta=0.02, nu=1.5, B=3.5, B0=1.0, eta=7.0,
+                                 stiffness="rectangular", smoothing=0.05),
 }
+GEAR_CASES = {name: gearjax.SatoModel(**p) for name, p in GEAR_SETS.items()}
 
 
 @pytest.mark.parametrize("name", list(GEAR_CASES))
-def test_gear_sum_rule(name):
-    model = GEAR_CASES[name]
-    r = lyapunov_spectrum(model, jnp.zeros(2), 0, N_GEAR, solver=TSIT5)
+def test_gear_trace_identity(name):
+    """An identity, not a validation: ln|det J_k| = -2 zeta T for every one-period tangent map
+    (the trace of the Jacobian of x'' + 2 zeta x' + F(t, x) is -2 zeta whatever F is), so the
+    exponents sum to -2 zeta over every prefix. It checks the tangent maps' bookkeeping; a wrong
+    force law passes it (see test_lambda1_chaotic_against_reference for the exponent itself)."""
+    zeta = GEAR_SETS[name]["zeta"]
+    r = lyapunov_spectrum(GEAR_CASES[name], jnp.zeros(2), 0, N_GEAR, solver=TSIT5)
     _check_consistent(r, N_GEAR, 2)
-    assert abs(float(r.sum) + 2 * float(model.zeta)) < 1e-6
+    assert abs(float(r.sum) + 2 * zeta) < 1e-6
     # Every prefix too: the running sums are -2 zeta from the first period on.
-    np.testing.assert_allclose(np.sum(np.asarray(r.running), axis=1), -2 * float(model.zeta),
+    np.testing.assert_allclose(np.sum(np.asarray(r.running), axis=1), -2 * zeta,
                                atol=1e-6, rtol=0)
+
+
+FIG1 = dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="trapezoidal")
+N_CHAOS, N_CHAOS_TRANSIENT, N_SHADOW = 200, 100, 40
+
+
+def test_lambda1_chaotic_against_reference():
+    """lambda1 on the paper's Fig. 1 set against the scipy reference's Benettin/QR estimate.
+
+    Both start from the same state (the reference's, after a 100-period transient from rest) and
+    average over the same 200 periods. While the two trajectories coincide (rtol 1e-10 here and
+    1e-12 there, they separate like e^{lambda1 t}: measured ~1e-7 after 40 periods, 1e-3 after
+    100) the running estimates must agree period by period to the tangent accuracy; after that
+    they are two finite-time estimates of one exponent, which must agree within their block
+    standard errors (measured: 0.0586 +- 0.0032 against 0.0581 +- 0.0046). A 1 % error in a
+    stiffness level moves the trajectory by ~1e-2 within a few periods and fails the first check.
+    Cost: ~6 s reference (5 one-period solves a period), ~12 s package (compilation included).
+    """
+    T = ref_period(FIG1["nu"])
+    t0 = N_CHAOS_TRANSIENT * T
+    y0 = sato_reference(0.08, 1.5, 3.5, 1.0, 7.0, law="trapezoidal", ts=[0.0, t0])[-1]
+    ref = sato_lyapunov(FIG1, y0, t0, N_CHAOS)
+    r = lyapunov_spectrum(gearjax.SatoModel(**FIG1), jnp.asarray(y0), 0, N_CHAOS, t0=t0,
+                          solver=TSIT5)
+    _check_consistent(r, N_CHAOS, 2)
+    order = np.argsort(-ref.logs.mean(axis=0))
+    counts = np.arange(1, N_CHAOS + 1)[:, None]
+    ref_running = (np.cumsum(ref.logs, axis=0) / (counts * T))[:, order]
+    early = np.abs(np.asarray(r.running)[:N_SHADOW] - ref_running[:N_SHADOW])
+    assert np.max(early) < 1e-6, np.max(early)
+    lam, lam_ref = float(r.exponents[0]), float(ref.exponents[0])
+    assert lam_ref > 4 * float(ref.spread[0]) > 0  # chaotic: positive beyond its uncertainty
+    both = math.hypot(float(r.spread[0]), float(ref.spread[0]))
+    assert abs(lam - lam_ref) < 4 * both, (lam, lam_ref, both)
 
 
 @pytest.mark.slow
@@ -184,30 +232,39 @@ def _stable_orbit(model, p, n_transient):
 
 
 @pytest.mark.parametrize(
-    "model,p,n_transient",
+    "params,p,n_transient",
     [
         # Period 1 with contact loss (the orbit enters the backlash, x < 0 at the section).
-        (gearjax.SatoModel(0.08, 1.5, 2.0, 1.0, 7.0), 1, 1500),
+        (dict(zeta=0.08, nu=1.5, B=2.0, B0=1.0, eta=7.0, stiffness="trapezoidal"), 1, 1500),
         # Period 2 with back-flank impacts (x < -eta at every other section point).
-        (gearjax.SatoModel(0.08, 1.0, 2.5, 1.0, 7.0), 2, 1500),
+        (dict(zeta=0.08, nu=1.0, B=2.5, B0=1.0, eta=7.0, stiffness="trapezoidal"), 2, 1500),
     ],
 )
-def test_floquet_on_stable_orbit(model, p, n_transient):
-    y_orbit = _stable_orbit(model, p, n_transient)
-    period = float(model.period)
-    monodromy = jax.jacfwd(
-        lambda y: flow(model, 0.0, p * period, y, solver=TSIT5, refine_events=True)[0]
-    )(y_orbit)
-    mu = np.linalg.eigvals(np.asarray(monodromy))
+def test_floquet_on_stable_orbit(params, p, n_transient):
+    """On a stable p-periodic orbit the exponents are ln|mu_i| / pT, with mu_i the eigenvalues of
+    the scipy reference's FD monodromy at the reference's orbit (the package's orbit state
+    refined by Newton steps on the reference's p-period map)."""
+    model = gearjax.SatoModel(**params)
+    y_pkg = np.asarray(_stable_orbit(model, p, n_transient))
+    pT = p * ref_period(params["nu"])
+    y_orbit, residual = refine_orbit(sato_period_map(params), y_pkg, 0.0, pT)
+    assert residual < 1e-10
+    # The package's orbit is the reference's (the orbit is stable: well conditioned).
+    assert np.max(np.abs(y_orbit - y_pkg)) < 1e-8
+    mono = sato_monodromy(params, y_orbit, p=p)
+    assert mono.fd_error < 1e-8
+    mu = mono.multipliers
     assert np.all(np.isreal(mu)) and abs(abs(mu[0]) - abs(mu[1])) > 0.1, mu
-    floquet = np.sort(np.log(np.abs(mu)) / (p * period))[::-1]
+    floquet = np.sort(np.log(np.abs(mu)) / pT)[::-1]
 
-    r = lyapunov_spectrum(model, y_orbit, 0, N_GEAR, solver=TSIT5)
+    r = lyapunov_spectrum(model, jnp.asarray(y_orbit), 0, N_GEAR, solver=TSIT5)
     lam = np.asarray(r.exponents)
+    period = pT / p
     # The Benettin estimate converges like 1/N (the alignment of Q costs a bounded log factor):
     assert np.all(np.abs(lam - floquet) < 5.0 / (N_GEAR * period)), (lam, floquet)
     # ... and once Q is aligned every further period contributes exactly ln|mu_i| / p, so the
-    # estimate over the second half equals the Floquet exponents to integration accuracy.
+    # estimate over the second half equals the reference's Floquet exponents, to the FD error of
+    # the reference monodromy (~6e-10 in M; measured difference <= 1.6e-10).
     run = np.asarray(r.running)
     half = N_GEAR // 2
     late = (run[-1] * N_GEAR - run[half - 1] * half) / (N_GEAR - half)
