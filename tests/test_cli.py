@@ -7,8 +7,14 @@ import sys
 
 import numpy as np
 import pytest
+from paper_params import sato_ref, section_times
+
+from gearjax._cli import main as cli_main
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# The command line's model defaults (gearjax/_cli.py: the paper's common values, zeta = 0.02,
+# eta = 7, the trapezoidal law), written out as literals.
+CLI_DEFAULTS = dict(zeta=0.02, nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="trapezoidal")
 
 
 def _cli(*args, timeout=600):
@@ -51,6 +57,52 @@ def test_sweep_command(tmp_path):
     assert summary["max_lambda1"] == pytest.approx(float(np.max(np.load(
         tmp_path / "sweep.npz")["exponents"][:, 0])))
     assert (tmp_path / "sweep.png").stat().st_size > 10_000
+
+
+@pytest.fixture
+def cli(monkeypatch):
+    """`gearjax._cli.main` in-process (`_setup_jax` would otherwise leave XLA_FLAGS set)."""
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
+    return cli_main
+
+
+def _check_against_reference(path, settings, names, n_transient, n_record):
+    """Every member of the sweep.npz at `path` against the scipy reference at its values."""
+    with np.load(path) as z:
+        ys, ts, status = z["ys"], z["ts"], z["status"]
+        values = {name: z[f"param_{name}"] for name in names}
+    assert np.all(status == 0) and ys.shape == (len(status), n_record, 2)
+    for i in range(len(status)):
+        d = CLI_DEFAULTS | settings | {name: float(v[i]) for name, v in values.items()}
+        times = section_times(d, n_transient + n_record - 1)[n_transient:]
+        np.testing.assert_allclose(ts[i], times, rtol=1e-14)
+        expected = sato_ref(d, (0.0, 0.0), times)
+        assert np.max(np.abs(ys[i] - expected)) < 1e-7, (d, ys[i] - expected)
+    return values
+
+
+def test_sweep_command_values_match_reference_for_a_list(cli, tmp_path):
+    assert cli(["sweep", "--param", "nu=1.3,1.5,1.8", "--set", "zeta=0.08", "--transient", "2",
+                "--record", "3", "--rtol", "1e-10", "--atol", "1e-10",
+                "--out", str(tmp_path)]) == 0
+    values = _check_against_reference(tmp_path / "sweep.npz", dict(zeta=0.08), ["nu"], 2, 3)
+    np.testing.assert_array_equal(values["nu"], [1.3, 1.5, 1.8])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["n"] == 3 and summary["failed"] == 0 and summary["params"] == ["nu"]
+
+
+def test_sweep_command_values_match_reference_on_a_grid(cli, tmp_path):
+    # Two parameters with --grid: the outer product, each member at its own values; a string
+    # --set (the stiffness law) reaches the model too.
+    assert cli(["sweep", "--param", "nu=1.4,1.7", "--param", "eta=2:7:2", "--grid",
+                "--set", "zeta=0.05", "--set", "stiffness=rectangular", "--transient", "1",
+                "--record", "3", "--rtol", "1e-10", "--atol", "1e-10",
+                "--out", str(tmp_path)]) == 0
+    settings = dict(zeta=0.05, stiffness="rectangular")
+    values = _check_against_reference(tmp_path / "sweep.npz", settings, ["nu", "eta"], 1, 3)
+    np.testing.assert_array_equal(values["nu"], [1.4, 1.4, 1.7, 1.7])
+    np.testing.assert_array_equal(values["eta"], [2.0, 7.0, 2.0, 7.0])
+    assert (tmp_path / "sweep.png").stat().st_size > 10_000  # the two-parameter map
 
 
 def test_sweep_command_reports_bad_input():

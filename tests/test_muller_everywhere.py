@@ -14,30 +14,26 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from reference_muller import MullerParams, muller_reference
+from paper_params import COMMON, MULLER_SETS, muller_flow, muller_ref, period
 
 import gearjax as gj
 from gearjax import _cli
 from gearjax._paper import select_cases
 
+# The model and the reference are built from the same literal dictionary (tests/paper_params.py),
+# never from the model's stored fields; pitch errors drawn from a key are drawn again here from
+# the literal f_pi, z and seed.
 TSIT5 = diffrax.Tsit5()
-PAPER = dict(nu=1.5, B=3.5, B0=1.0)
+PAPER = dict(COMMON)
 # A damped set whose response is periodic: the pairs switch between free and drive contact
 # (the tip relief a = 20 makes the entering pair free at first), never all at once.
 DAMPED = dict(PAPER, zeta=0.2, eta=7.0, a=20.0, b=2.0)
 ERRORS3 = np.array([0.5, -0.3, 0.1])
 
 
-def params_of(model):
-    return MullerParams(
-        float(model.zeta), float(model.nu), float(model.B), float(model.B0), float(model.eta),
-        float(model.contact_ratio), float(model.a), float(model.b),
-        np.asarray(model.pitch_errors), np.asarray(model.pair_stiffness), float(model.theta),
-    )
-
-
-def reference_flow(model, y0, t1):
-    return muller_reference(params_of(model), y0, [t1])[0][-1]
+def drawn_errors(f_pi, z, seed):
+    """The documented draw of per-tooth pitch errors: U(-f_pi, f_pi) from jax.random.key(seed)."""
+    return np.asarray(jax.random.uniform(jax.random.key(seed), (z,), minval=-f_pi, maxval=f_pi))
 
 
 # -- sweeps -----------------------------------------------------------------------------------
@@ -55,17 +51,16 @@ def test_sweep_equals_loop_of_poincare_calls_every_z_periods():
                    progress=False)
     assert np.all(res.ok) and res.ys.shape == (3, 3, 2)
     for i in range(3):
-        member = gj.MullerModel(**(DAMPED | dict(a=params["a"][i], nu=params["nu"][i])),
-                                pitch_errors=ERRORS3)
+        d = DAMPED | dict(a=params["a"][i], nu=params["nu"][i], pitch_errors=ERRORS3)
+        member = gj.MullerModel(**d)
         sec = gj.poincare(member, jnp.zeros(2), 1, 3, every=z, rtol=1e-9, atol=1e-9,
                           solver=TSIT5)
         assert np.max(np.abs(np.asarray(sec.ys) - res.ys[i])) < 1e-12
         np.testing.assert_allclose(res.ts[i], np.asarray(sec.ts), rtol=1e-15)
-        np.testing.assert_allclose(res.ts[i], (1 + np.arange(3)) * z * float(member.period),
-                                   rtol=1e-14)
+        np.testing.assert_allclose(res.ts[i], (1 + np.arange(3)) * z * period(d), rtol=1e-14)
     # The members differ (a and nu act), and the last one agrees with the scipy reference.
     assert np.min(np.abs(np.diff(res.ys[:, -1, 0]))) > 1e-3
-    ref, _ = muller_reference(params_of(member), (0.0, 0.0), res.ts[2])
+    ref, _ = muller_ref(d, (0.0, 0.0), res.ts[2])
     assert np.max(np.abs(ref - res.ys[2])) < 1e-6
 
 
@@ -84,22 +79,22 @@ ORBIT_CASES = {
 @pytest.mark.parametrize("case", list(ORBIT_CASES))
 def test_periodic_orbit_monodromy_against_reference_fd(case):
     extra, guess, p = ORBIT_CASES[case]
-    model = gj.MullerModel(**DAMPED, **extra)
+    d = DAMPED | extra
+    model = gj.MullerModel(**d)
     orbit = gj.find_periodic_orbit(model, guess, periods=p, solver=TSIT5)
     assert bool(orbit.converged) and bool(orbit.stable)
-    pT = p * float(model.period)
+    pT = p * period(d)
     y0 = np.asarray(orbit.y0)
     # The orbit crosses contact switches (each is a located event) ...
     _, _, stats = gj.flow(model, 0.0, pT, orbit.y0, solver=TSIT5)
     assert int(stats.num_events) >= 3 * p
     # ... and is periodic for the independent reference too.
-    assert np.max(np.abs(reference_flow(model, y0, pT) - y0)) < 1e-8
+    assert np.max(np.abs(muller_flow(d, y0, pT) - y0)) < 1e-8
     h = 1e-5
-    M_ref = np.stack([(reference_flow(model, y0 + h * e, pT)
-                       - reference_flow(model, y0 - h * e, pT)) / (2 * h) for e in np.eye(2)],
-                     axis=1)
+    M_ref = np.stack([(muller_flow(d, y0 + h * e, pT) - muller_flow(d, y0 - h * e, pT)) / (2 * h)
+                      for e in np.eye(2)], axis=1)
     np.testing.assert_allclose(np.asarray(orbit.monodromy), M_ref, rtol=0, atol=1e-6)
-    expected = math.exp(-2 * float(model.zeta) * pT)
+    expected = math.exp(-2 * d["zeta"] * pT)
     assert abs(np.linalg.det(np.asarray(orbit.monodromy)) - expected) < 1e-8
     assert abs(np.prod(np.asarray(orbit.multipliers)).real - expected) < 1e-8
 
@@ -116,14 +111,14 @@ def test_continuation_in_a_stays_on_periodic_orbits():
     params = np.asarray(branch.params)
     states = np.asarray(branch.states)
     assert len(branch) >= 3 and params[0] == 20.0 and np.all(np.diff(params) < 0)
-    T = float(model.period)
+    T = period(DAMPED)
     for a, y in zip(params, states.reshape(len(branch), -1, 2)[:, 0]):
-        member = gj.MullerModel(**(DAMPED | dict(a=float(a))))
+        d = DAMPED | dict(a=float(a))
         # On a periodic orbit of the model at that a: for the package's flow and for the
         # independent reference.
-        y1, status, _ = gj.flow(member, 0.0, T, y, solver=TSIT5)
+        y1, status, _ = gj.flow(gj.MullerModel(**d), 0.0, T, y, solver=TSIT5)
         assert int(status) == 0 and np.max(np.abs(np.asarray(y1) - y)) < 1e-8
-        assert np.max(np.abs(reference_flow(member, y, T) - y)) < 1e-8
+        assert np.max(np.abs(muller_flow(d, y, T) - y)) < 1e-8
     mu = np.asarray(branch.multipliers)
     np.testing.assert_allclose(np.prod(mu, axis=-1).real, math.exp(-2 * 0.2 * T), atol=1e-8)
     assert np.all(np.asarray(branch.stable))
@@ -166,10 +161,10 @@ def test_cli_sweep_muller_with_pitch_errors(cli, tmp_path):
         ys, ts = f["ys"], f["ts"]
         np.testing.assert_allclose(f["param_a"], [0.0, 10.0, 20.0])
     assert ys.shape == (3, 2, 2) and (tmp_path / "sweep.png").exists()
-    model = gj.MullerModel(**PAPER, zeta=0.08, eta=7.0, a=20.0, b=2.0, f_pi=2.0, z=3,
-                           key=jax.random.key(0))
-    np.testing.assert_allclose(ts[2], [3 * float(model.period), 6 * float(model.period)])
-    ref, _ = muller_reference(params_of(model), (0.0, 0.0), ts[2])
+    # The last member, a = 20: the reference gets the errors drawn from the literal seed.
+    d = dict(PAPER, zeta=0.08, eta=7.0, a=20.0, b=2.0, pitch_errors=drawn_errors(2.0, 3, 0))
+    np.testing.assert_allclose(ts[2], [3 * period(d), 6 * period(d)])
+    ref, _ = muller_ref(d, (0.0, 0.0), ts[2])
     assert np.max(np.abs(ref - ys[2])) < 1e-6
 
 
@@ -193,8 +188,7 @@ def test_cli_orbit_and_lyapunov_muller(cli, tmp_path, capsys):
     T = 2 * math.pi / 1.5
     assert abs(np.prod(info["abs_multipliers"]) - math.exp(-2 * 0.2 * T)) < 1e-8
     y0 = np.array(info["y0"])
-    model = gj.MullerModel(**DAMPED)
-    assert np.max(np.abs(reference_flow(model, y0, T) - y0)) < 1e-8
+    assert np.max(np.abs(muller_flow(DAMPED, y0, T) - y0)) < 1e-8
 
     assert cli(["lyapunov", *settings, "--transient", "150", "--periods", "60",
                 "--out", str(tmp_path)]) == 0
@@ -231,9 +225,10 @@ def test_paper_command_on_fig8_at_a_tiny_size(cli, tmp_path):
     with np.load(tmp_path / "fig8.npz") as f:
         points, t, y, load = f["poincare"], f["t"], f["y"], f["load"]
         assert str(f["model"]) == "MullerModel" and float(f["a"]) == 20.0
-    model = select_cases("fig8")[0].model()
-    T = float(model.period)
-    ref, _ = muller_reference(params_of(model), (0.0, 0.0), T * np.arange(3, 7))
+    d = MULLER_SETS["fig8"]
+    model = gj.MullerModel(**d)
+    T = period(d)
+    ref, _ = muller_ref(d, (0.0, 0.0), T * np.arange(3, 7))
     assert np.max(np.abs(points - ref)) < 1e-6
     assert t.shape == (2 * 64 + 1,) and abs(t[0] - 3 * T) < 1e-12
     np.testing.assert_allclose(load, np.asarray(gj.dynamic_load(model, t, y)), atol=1e-12)
@@ -256,9 +251,10 @@ def test_paper_random_pitch_sections_every_z_and_every_period(tmp_path):
     case = gj.MULLER_CASES[-1]
     assert case.name == "random_pitch" and case.sections == (17, 1)
     model = case.model()
-    expected = jax.random.uniform(jax.random.key(0), (17,), minval=-2.0, maxval=2.0)
-    np.testing.assert_array_equal(np.asarray(model.pitch_errors), np.asarray(expected))
-    T = float(model.period)
+    expected = drawn_errors(2.0, 17, 0)
+    np.testing.assert_array_equal(np.asarray(model.pitch_errors), expected)
+    d = MULLER_SETS["fig8"] | dict(pitch_errors=expected)
+    T = period(d)
     with np.load(tmp_path / "random_pitch.npz") as f:
         every_z, every_1 = f["poincare_every_17"], f["poincare_every_1"]
         assert int(f["n_transient"]) == 17  # rounded up to a multiple of z
@@ -268,7 +264,7 @@ def test_paper_random_pitch_sections_every_z_and_every_period(tmp_path):
     np.testing.assert_array_equal(every_z, every_1[::17])
     # The set is chaotic: compare the first periods only (by period 34 the 1e-10 integration
     # errors have grown to 7e-6).
-    ref, _ = muller_reference(params_of(model), (0.0, 0.0), T * np.arange(17, 21))
+    ref, _ = muller_ref(d, (0.0, 0.0), T * np.arange(17, 21))
     assert np.max(np.abs(every_1[:4] - ref)) < 1e-6
     s = summary["random_pitch"]
     assert s["distinct_section_points_every"] == {"17": 1, "1": 17}

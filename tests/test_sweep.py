@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 import pytest
+from paper_params import SATO_SETS, sato_ref, section_times
 
 import gearjax as gj
 
@@ -32,6 +33,23 @@ def test_sweep_equals_loop_of_poincare_calls():
         sec = gj.poincare(m, jnp.zeros(2), 3, 4, rtol=1e-9, atol=1e-9, solver=diffrax.Tsit5())
         assert np.max(np.abs(np.asarray(sec.ys) - res.ys[i])) < 1e-12
         np.testing.assert_allclose(res.ts[i], np.asarray(sec.ts), rtol=1e-15)
+
+
+def test_sweep_members_match_scipy_reference():
+    # Values, not only sweep == loop: each member against the independent scipy reference,
+    # built from the same literal set (the Fig. 1 set with nu swept), never from the model.
+    d = SATO_SETS["fig1"]
+    nus = [1.3, 1.5, 1.8]
+    res = gj.sweep(gj.SatoModel(**d), {"nu": np.array(nus)}, np.zeros(2), 2, 3,
+                   solver=diffrax.Tsit5(), rtol=1e-10, atol=1e-10, progress=False)
+    assert np.all(res.ok) and res.ys.shape == (3, 3, 2)
+    for i, nu in enumerate(nus):
+        member = d | {"nu": nu}
+        ts = section_times(member, 4)[2:]  # sections after 2 transient periods
+        np.testing.assert_allclose(res.ts[i], ts, rtol=1e-14)
+        expected = sato_ref(member, (0.0, 0.0), ts)
+        assert np.max(np.abs(res.ys[i] - expected)) < 1e-7, (nu, res.ys[i] - expected)
+    assert np.min(np.abs(np.diff(res.ys[:, -1, 0]))) > 1e-3  # nu acts: the members differ
 
 
 @pytest.mark.slow
