@@ -1,9 +1,10 @@
 """Periodic orbits by shooting: closed forms, an independent reference, and self-consistency.
 
-The monodromy matrix is checked against central finite differences of an independent
-event-driven scipy integration (written below, not gearjax) for orbits crossing the contact
-switches; that is also the test that no saltation correction is needed (continuous vector field
-at x = 0 and x = -eta; fixed-time jumps of the rectangular stiffness).
+The monodromy matrix and the Floquet multipliers are checked against central finite differences
+of the independent event-driven scipy reference (tests/reference_tangent.py on
+tests/reference.py, not gearjax) for orbits crossing the contact switches; that is also the test
+that no saltation correction is needed (continuous vector field at x = 0 and x = -eta;
+fixed-time jumps of the rectangular stiffness).
 
 All tests use Tsit5 (about twice as fast to compile as the default Kvaerno5, and more accurate
 at rtol = 1e-10 on these problems); one slow test covers the default solver.
@@ -16,7 +17,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from reference import linear_floquet_multipliers
+from reference import linear_steady_state as ref_linear_steady_state
+from reference_tangent import refine_orbit, sato_monodromy, sato_period_map
 
 import gearjax as gj
 from gearjax._shooting import (
@@ -42,99 +45,12 @@ def assert_liouville(orbit, zeta):
 
 
 # ---------------------------------------------------------------------------------------------
-# An independent reference: piecewise DOP853 with the contact region carried explicitly.
-
-
-def _piece_offsets(law, T, eps):
-    t2 = (eps - 1.0) * T
-    if law == "trapezoidal":
-        return [0.0, 0.1 * t2, 0.9 * t2, t2, T]
-    if law == "rectangular":
-        return [0.0, t2, T]
-    raise ValueError(law)
-
-
-def _piece_stiffness(law, j, T, eps):
-    t2 = (eps - 1.0) * T
-    if law == "trapezoidal":
-        return [lambda c: 4 * c / t2 + 0.6, lambda c: 1.0, lambda c: -4 * c / t2 + 4.6,
-                lambda c: 0.6][j]
-    return [lambda c: 1.0, lambda c: 0.6][j]
-
-
-def reference_flow(zeta, nu, B, B0, eta, law, y0, t1, eps=1.5, tol=1e-12):
-    """x'' + 2 zeta x' + k(t) g(x) = B cos(nu t) + B0 from t = 0 to t1 (scipy only).
-
-    Time is cut at every stiffness breakpoint; inside a piece the region r (+1 drive contact,
-    0 separated, -1 back contact) is fixed and the right-hand side is the region's affine law;
-    terminal events at x = 0 and x = -eta end the solve and switch the region.
-    """
-    T = 2 * math.pi / nu
-    offs = _piece_offsets(law, T, eps)
-    y = np.array(y0, float)
-    x, v = y
-    if x > 0 or (x == 0 and v >= 0):
-        region = 1
-    elif x < -eta or (x == -eta and v <= 0):
-        region = -1
-    else:
-        region = 0
-    t, n = 0.0, 0
-    while t < t1:
-        for j in range(len(offs) - 1):
-            b = min(n * T + offs[j + 1], t1)
-            if b <= t:
-                continue
-            kf = _piece_stiffness(law, j, T, eps)
-            while t < b:
-                base = n * T
-
-                def rhs(s, yy, region=region, kf=kf, base=base):
-                    g = yy[0] if region == 1 else (yy[0] + eta if region == -1 else 0.0)
-                    return [yy[1], B * math.cos(nu * s) + B0 - 2 * zeta * yy[1]
-                            - kf(s - base) * g]
-
-                events = []  # (event function, new region)
-                if region == 1:
-                    events.append((lambda s, yy: yy[0], 0, -1))
-                elif region == 0:
-                    events.append((lambda s, yy: yy[0], 1, +1))
-                    events.append((lambda s, yy: yy[0] + eta, -1, -1))
-                else:
-                    events.append((lambda s, yy: yy[0] + eta, 0, +1))
-                fns = []
-                for fn, _, direction in events:
-                    fn.terminal, fn.direction = True, direction
-                    fns.append(fn)
-                sol = solve_ivp(rhs, (t, b), y, method="DOP853", rtol=tol, atol=tol, events=fns)
-                if sol.status == 1:
-                    which = next(i for i, te in enumerate(sol.t_events) if len(te))
-                    t, y = sol.t_events[which][0], sol.y_events[which][0].copy()
-                    region = events[which][1]
-                else:
-                    t, y = b, sol.y[:, -1].copy()
-            if t >= t1:
-                break
-        n += 1
-    return y
-
-
-def reference_monodromy(params, y0, T, h=1e-5):
-    def phi(y):
-        return reference_flow(params["zeta"], params["nu"], params["B"], params["B0"],
-                              params["eta"], params["stiffness"], y, T)
-
-    cols = [(phi(y0 + h * e) - phi(y0 - h * e)) / (2 * h) for e in np.eye(2)]
-    return np.stack(cols, axis=1), phi(y0)
-
-
-# ---------------------------------------------------------------------------------------------
 # Linear case: closed forms
 
 
 def linear_steady_state(zeta, nu, B, B0, k, theta):
-    A = B * np.exp(1j * theta) / (k - nu ** 2 + 2j * zeta * nu)
-    return np.array([B0 / k + A.real, (1j * nu * A).real])
+    x, v = ref_linear_steady_state(zeta, k, nu, B, B0, theta, 0.0)
+    return np.array([float(x), float(v)])
 
 
 @pytest.mark.parametrize("periods,segments,theta", [(1, 1, 0.0), (2, 3, 0.7)])
@@ -155,8 +71,7 @@ def test_linear_closed_form(periods, segments, theta):
         t = i * pT / segments
         A = B * np.exp(1j * (theta + nu * t)) / (k - nu ** 2 + 2j * zeta * nu)
         np.testing.assert_allclose(y, [B0 / k + A.real, (1j * nu * A).real], atol=1e-9)
-    omega = math.sqrt(k - zeta ** 2)
-    mu_exact = np.exp((-zeta + 1j * omega * np.array([1, -1])) * pT)
+    mu_exact = linear_floquet_multipliers(zeta, k, pT)
     mu = np.asarray(orbit.multipliers)
     np.testing.assert_allclose(np.sort_complex(mu), np.sort_complex(mu_exact), rtol=0, atol=1e-9)
     assert bool(orbit.stable)
@@ -203,10 +118,17 @@ def test_monodromy_against_reference_fd(case):
     assert n_events >= 2
     if case.startswith("back-flank"):
         assert n_events >= 4
-    M_ref, y_ref = reference_monodromy(params, y0, T)
-    # The independent reference also sees a periodic orbit there.
-    assert np.max(np.abs(y_ref - y0)) < 1e-8
-    np.testing.assert_allclose(np.asarray(orbit.monodromy), M_ref, rtol=0, atol=1e-6)
+    ref = sato_monodromy(params, y0)
+    assert ref.fd_error < 1e-6
+    # The independent reference also sees a periodic orbit there ...
+    assert np.max(np.abs(ref.y_end - y0)) < 1e-8
+    # ... and Newton on the reference's own period map stays there.
+    y_ref, residual = refine_orbit(sato_period_map(params), y0, 0.0, T)
+    assert residual < 1e-10 and np.max(np.abs(y_ref - y0)) < 1e-8
+    np.testing.assert_allclose(np.asarray(orbit.monodromy), ref.M, rtol=0, atol=1e-6)
+    # The Floquet multipliers against the eigenvalues of the reference's FD monodromy.
+    np.testing.assert_allclose(np.sort_complex(np.asarray(orbit.multipliers)),
+                               np.sort_complex(ref.multipliers), rtol=0, atol=1e-6)
     assert_liouville(orbit, params["zeta"])
 
 
@@ -224,6 +146,8 @@ def test_unstable_orbit_past_period_doubling():
     assert not bool(orbit.stable)
     assert mu[0].real < -1.3 and abs(mu[0].imag) == 0
     assert_liouville(orbit, zeta)
+    ref = sato_monodromy(dict(zeta=zeta, stiffness="trapezoidal", **PAPER), np.asarray(orbit.y0))
+    np.testing.assert_allclose(np.sort_complex(mu), np.sort_complex(ref.multipliers), atol=1e-6)
     # Returns to itself under simulate (one and three periods: unstable, so errors grow).
     # (All Poincare runs of the tests use (300, 8): gearjax.poincare compiles per n_record.)
     T = float(model.period)
@@ -260,6 +184,11 @@ def test_period_two_orbit_returns_to_itself():
     assert np.max(np.abs(ys[2] - ys[0])) < 1e-8
     assert np.max(np.abs(ys[1] - ys[0])) > 0.1  # a genuine period-2 orbit
     assert_liouville(orbit, zeta)
+    ref = sato_monodromy(dict(zeta=zeta, stiffness="trapezoidal", **PAPER),
+                         np.asarray(orbit.y0), p=2)
+    assert np.max(np.abs(ref.y_end - ys[0])) < 1e-8
+    np.testing.assert_allclose(np.sort_complex(np.asarray(orbit.multipliers)),
+                               np.sort_complex(ref.multipliers), atol=1e-6)
     np.testing.assert_allclose(float(orbit.period), 2 * T, rtol=1e-15)
 
 
