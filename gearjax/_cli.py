@@ -17,6 +17,17 @@ def _setup_jax(devices: int | None = None):
     return jax
 
 
+class _UsageError(SystemExit):
+    """A user error on the command line (an unknown option value, a malformed one, a parameter
+    out of range): exit status 2 as for argparse's own errors, and a one-line message, printed
+    by `main` as `gearjax <command>: error: <message>`; `str()` of the exception is the message.
+    """
+
+    def __init__(self, message):
+        super().__init__(" ".join(str(message).split()))
+        self.code = 2
+
+
 def _cmd_paper(args):
     _setup_jax()
     import json
@@ -28,7 +39,7 @@ def _cmd_paper(args):
                                 n_phase=args.phase, rtol=args.rtol, atol=args.tol,
                                 solver=_solver(args.solver), cases=args.cases or PAPER_CASES)
     except ValueError as e:
-        raise SystemExit(f"error: {e}")
+        raise _UsageError(e)
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
     for name, s in summary.items():
@@ -52,7 +63,7 @@ def _solver(name):
 
     key = name.lower()
     if key not in _SOLVERS:
-        raise SystemExit(f"--solver {name!r}: allowed {', '.join(_SOLVERS)}")
+        raise _UsageError(f"--solver {name!r} is not known; allowed: {', '.join(_SOLVERS)}")
     return None if _SOLVERS[key] is None else getattr(diffrax, _SOLVERS[key])()
 
 
@@ -60,26 +71,51 @@ def _parse_range(text):
     """`name=start:stop:count` (linspace) or `name=v1,v2,...`."""
     import numpy as np
 
-    if "=" not in text:
-        raise SystemExit(f"--param {text!r}: expected name=start:stop:count or name=v1,v2,...")
-    name, spec = text.split("=", 1)
+    expected = "allowed: name=start:stop:count (count >= 1) or name=v1,v2,..."
+    name, _, spec = text.partition("=")
+    if not name.strip() or not spec:
+        raise _UsageError(f"--param {text!r} is malformed; {expected}")
     try:
         if ":" in spec:
             a, b, n = spec.split(":")
-            values = np.linspace(float(a), float(b), int(n))
+            a, b, n = float(a), float(b), int(n)
+            if n < 1:
+                raise ValueError
+            values = np.linspace(a, b, n)
         else:
             values = np.array([float(v) for v in spec.split(",")])
     except ValueError:
-        raise SystemExit(f"--param {text!r}: expected name=start:stop:count or name=v1,v2,...")
+        raise _UsageError(f"--param {text!r} is malformed; {expected}") from None
     return name.strip(), values
+
+
+def _parse_ranges(items):
+    out = {}
+    for text in items:
+        name, values = _parse_range(text)
+        if name in out:
+            raise _UsageError(f"--param {text!r} names {name!r} twice; allowed: each parameter "
+                              "once")
+        out[name] = values
+    return out
+
+
+def _parse_pair(option, text, what):
+    """Two comma-separated numbers (`--bounds lo,hi`, `--guess x,v`)."""
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise _UsageError(f"{option} {text!r} is malformed; allowed: {what} (two numbers)") \
+            from None
+    return a, b
 
 
 def _parse_set(items):
     out = {}
     for text in items or ():
-        if "=" not in text:
-            raise SystemExit(f"--set {text!r}: expected name=value")
-        k, v = text.split("=", 1)
+        k, eq, v = text.partition("=")
+        if not (eq and k.strip()):
+            raise _UsageError(f"--set {text!r} is malformed; allowed: name=value")
         try:
             out[k.strip()] = float(v)
         except ValueError:
@@ -88,8 +124,24 @@ def _parse_set(items):
 
 
 def _build_model(kind, settings):
+    import inspect
+
     import gearjax as gj
 
+    classes = dict(sato=gj.SatoModel, muller=gj.MullerModel)
+    if kind not in classes:
+        raise _UsageError(f"--model {kind!r} is not known; allowed: {', '.join(classes)}")
+    # The scalar constructor arguments (a Müller model's arrays and key come from z, seed, f_pi).
+    names = [n for n in inspect.signature(classes[kind]).parameters
+             if n not in ("key", "pitch_errors", "pair_stiffness")]
+    names += ["seed"] if kind == "muller" else []
+    for name, value in settings.items():
+        if name not in names:
+            raise _UsageError(f"--set {name}={value}: {name!r} is not a parameter of the {kind} "
+                              f"model; allowed: {', '.join(names)}")
+        if isinstance(value, str) and name != "stiffness":
+            raise _UsageError(f"--set {name}={value} is not a number; allowed: a number for "
+                              f"{name}")
     defaults = dict(zeta=0.02, nu=1.5, B=3.5, B0=1.0, eta=7.0)
     params = {**defaults, **settings}
     if kind == "sato":
@@ -100,14 +152,13 @@ def _build_model(kind, settings):
             if name in params:
                 value = params[name]
                 if not (isinstance(value, float) and value.is_integer()):
-                    raise SystemExit(f"--set {name}={value}: allowed an integer")
+                    raise _UsageError(f"--set {name}={value}: allowed an integer")
                 params[name] = int(value)
         if "seed" in params:
             import jax
 
             params["key"] = jax.random.key(params.pop("seed"))
         return gj.MullerModel(**params)
-    raise SystemExit(f"--model {kind!r}: allowed sato, muller")
 
 
 def _cmd_sweep(args):
@@ -122,7 +173,7 @@ def _cmd_sweep(args):
 
     import gearjax as gj
 
-    ranges = dict(_parse_range(p) for p in args.param)
+    ranges = _parse_ranges(args.param)
     if len(ranges) > 1 and args.grid:
         params = gj.grid(**ranges)
     else:
@@ -134,7 +185,7 @@ def _cmd_sweep(args):
                        checkpoint=args.checkpoint, progress=True, lyapunov=args.lyapunov,
                        classify=args.classify)
     except ValueError as e:
-        raise SystemExit(f"error: {e}")
+        raise _UsageError(e)
     os.makedirs(args.out, exist_ok=True)
     res.save(os.path.join(args.out, "sweep.npz"))
     names = list(params)
@@ -205,7 +256,7 @@ def _initial_guess(model, args):
     import gearjax as gj
 
     if args.guess:
-        return np.array([float(v) for v in args.guess.split(",")])
+        return np.array(_parse_pair("--guess", args.guess, "x,v"))
     sec = gj.poincare(model, np.zeros(2), args.transient, 1, every=args.periods,
                       solver=_solver(args.solver))
     return np.asarray(sec.ys[0])
@@ -246,7 +297,9 @@ def _cmd_orbit(args):
     try:
         model = _build_model(args.model, _parse_set(args.set))
         orbit = _orbit(model, args)
-    except (ValueError, RuntimeError) as e:
+    except ValueError as e:
+        raise _UsageError(e)
+    except RuntimeError as e:
         raise SystemExit(f"error: {e}")
     info = _orbit_json(orbit)
     _print_and_save(info, args.out, "orbit.json")
@@ -265,14 +318,16 @@ def _cmd_continue(args):
 
     import gearjax as gj
 
-    lo, hi = (float(v) for v in args.bounds.split(","))
+    lo, hi = _parse_pair("--bounds", args.bounds, "lo,hi")
     try:
         model = _build_model(args.model, _parse_set(args.set))
         orbit = _orbit(model, args)
         branch = gj.continuation(model, args.param, orbit, (lo, hi), step=args.step,
                                  max_steps=args.max_steps, solver=_solver(args.solver),
                                  rtol=args.rtol, atol=args.rtol, direction=args.direction)
-    except (ValueError, RuntimeError) as e:
+    except ValueError as e:
+        raise _UsageError(e)
+    except RuntimeError as e:
         raise SystemExit(f"error: {e}")
     os.makedirs(args.out, exist_ok=True)
     np.savez(os.path.join(args.out, "branch.npz"), params=branch.params, states=branch.states,
@@ -305,7 +360,9 @@ def _cmd_fit(args):
         result = fit(model, data.t, data.te, names, segments=args.segments,
                      sigma=data.sigma, max_steps=args.max_steps, progress=True,
                      solver=_solver(args.solver), rtol=args.rtol, atol=args.rtol)
-    except (ValueError, RuntimeError) as e:
+    except ValueError as e:
+        raise _UsageError(e)
+    except RuntimeError as e:
         raise SystemExit(f"error: {e}")
     json_path, png_path = write_fit_report(result, args.out, data.t, data.te)
     for k, v in result.params.items():
@@ -332,7 +389,9 @@ def _cmd_lyapunov(args):
                           solver=_solver(args.solver), rtol=args.rtol, atol=args.rtol)
         cls = gj.classify(np.asarray(sec.ys)[None], np.asarray(res.exponents)[None],
                           np.asarray(res.spread)[None])
-    except (ValueError, RuntimeError) as e:
+    except ValueError as e:
+        raise _UsageError(e)
+    except RuntimeError as e:
         raise SystemExit(f"error: {e}")
     info = dict(exponents=np.asarray(res.exponents).tolist(),
                 spread=np.asarray(res.spread).tolist(), sum=float(res.sum),
@@ -439,7 +498,11 @@ def build_parser():
 
 def main(argv=None):
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except _UsageError as e:
+        print(f"gearjax {args.command}: error: {e}", file=sys.stderr)
+        raise
 
 
 if __name__ == "__main__":

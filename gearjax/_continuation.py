@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, Float
-from ._integrate import make_config
+from ._integrate import check_count, make_config
 from ._models._base import AbstractGearModel
 from ._shooting import (
     ConvergenceError,
@@ -484,8 +484,7 @@ def _check_steps(step, max_steps, min_step, max_step):
         raise ValueError(
             f"step sizes must satisfy min_step <= step <= max_step; got {min_step}, {step}, "
             f"{max_step}")
-    if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1):
-        raise ValueError(f"max_steps = {max_steps!r} is out of range; allowed: integer >= 1")
+    check_count("max_steps", max_steps)
     return float(max_step)
 
 
@@ -537,6 +536,7 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
     if not (isinstance(param_weight, (int, float)) and param_weight > 0):
         raise ValueError(f"param_weight = {param_weight!r}; allowed: a positive number")
     periods, m = orbit.periods, orbit.segments
+    check_count("max_corrector_iter", max_corrector_iter)
     check_shooting_options(periods, m, newton_tol, max_corrector_iter, rtol, atol)
     max_step = _check_steps(step, max_steps, min_step, max_step)
     lam0 = float(getattr(model, param))

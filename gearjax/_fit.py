@@ -61,7 +61,7 @@ import optimistix as optx
 
 from ._custom_types import Array, Float
 from ._data import TransmissionErrorData
-from ._integrate import _simulate, _span_periods, make_config, simulate
+from ._integrate import _simulate, _span_periods, check_count, make_config, simulate
 from ._models._base import AbstractGearModel
 from ._status import Status
 
@@ -525,6 +525,12 @@ class FitResult(eqx.Module):
 # Input checks and initial guesses
 
 
+def _check_positive(name, value):
+    if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value)
+                                       and value > 0):
+        raise ValueError(f"{name} = {value!r} is out of range; allowed: {name} > 0")
+
+
 def _check_record(ts, te, sigma):
     try:
         ts = np.asarray(ts, dtype=np.float64)
@@ -546,10 +552,18 @@ def _check_record(ts, te, sigma):
     if sigma is None:
         w = np.ones_like(te)
     else:
-        s = np.broadcast_to(np.asarray(sigma, dtype=np.float64), te.shape)
-        if not np.all(np.isfinite(s) & (s > 0)):
-            raise ValueError("sigma must be finite and > 0 (a scalar or one per sample)")
-        w = 1.0 / s
+        s = np.asarray(sigma, dtype=np.float64)
+        try:
+            s_all = np.broadcast_to(s, te.shape)
+        except ValueError:
+            raise ValueError(f"sigma has shape {s.shape}; allowed: a scalar or one value per "
+                             f"sample, shape {te.shape}") from None
+        bad = np.flatnonzero(~(np.isfinite(s_all) & (s_all > 0)))
+        if bad.size:
+            where = "sigma" if s.size == 1 else f"sigma[{bad[0]}]"
+            raise ValueError(f"{where} = {float(s_all[bad[0]])!r} is out of range; "
+                             "allowed: finite sigma > 0")
+        w = 1.0 / s_all
     return ts, te, w
 
 
@@ -567,10 +581,17 @@ def _parameter_guesses(model, params, bounds):
         raise ValueError("params is empty; name at least one parameter, e.g. ('zeta', 'eta')")
     if len(set(names)) != len(names):
         raise ValueError(f"params = {names!r} names a parameter twice")
+    if bounds is not None and not isinstance(bounds, Mapping):
+        raise ValueError(f"bounds = {bounds!r} is not a dict; allowed: None or "
+                         "{name: (lower, upper)}")
     bounds = dict(bounds or {})
-    for name in bounds:
+    for name, pair in bounds.items():
         if name not in names:
             raise ValueError(f"bounds names {name!r}, which is not fitted (params = {names})")
+        if isinstance(pair, str) or not (isinstance(pair, Sequence | np.ndarray)
+                                         and len(pair) == 2):
+            raise ValueError(f"bounds for {name!r} = {pair!r} must be a pair (lower, upper); "
+                             "allowed: numbers or None for an open side")
     kinds, u0 = [], []
     for name in names:
         if name not in fields:
@@ -657,20 +678,18 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
     **Returns:** a `FitResult`.
     """
     start = time.perf_counter()
+    if optimizer not in _OPTIMIZERS:
+        raise ValueError(f"optimizer = {optimizer!r} is not known; allowed: "
+                         + ", ".join(map(repr, _OPTIMIZERS)))
+    check_count("max_steps", max_steps)
+    for name, val in (("tol", tol), ("learning_rate", learning_rate)):
+        _check_positive(name, val)
+    report = _reporter(progress)
     problem, u0, (ts, te, w, layout, p_eff) = _build_problem(
         model, ts, te, params, y0=y0, y0_guess=y0_guess, segments=segments,
         continuity_weight=continuity_weight, sigma=sigma, bounds=bounds,
         observation=observation, solver=solver, rtol=rtol, atol=atol,
         max_segments=max_segments)
-    if optimizer not in _OPTIMIZERS:
-        raise ValueError(f"optimizer = {optimizer!r} is not known; allowed: "
-                         + ", ".join(map(repr, _OPTIMIZERS)))
-    if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1):
-        raise ValueError(f"max_steps = {max_steps!r} is out of range; allowed: integer >= 1")
-    for name, val in (("tol", tol), ("learning_rate", learning_rate)):
-        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-            raise ValueError(f"{name} = {val!r} is out of range; allowed: {name} > 0")
-    report = _reporter(progress)
     if optimizer == "levenberg-marquardt":
         u, history, converged = _run_lm(u0, problem, int(max_steps), tol, report)
     elif optimizer in ("optimistix-lm", "optimistix-gn"):
@@ -705,11 +724,8 @@ def _build_problem(model, ts, te, params, *, y0=None, y0_guess=None, segments=1,
                    rtol=1e-9, atol=1e-9, max_segments=None):
     """Check the inputs of `fit` and build its least-squares problem and starting point."""
     _check_observation(observation)
-    if not (isinstance(segments, (int, np.integer)) and segments >= 1):
-        raise ValueError(f"segments = {segments!r} is out of range; allowed: integer >= 1")
-    for name, val in (("continuity_weight", continuity_weight),):
-        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
-            raise ValueError(f"{name} = {val!r} is out of range; allowed: {name} > 0")
+    check_count("segments", segments)
+    _check_positive("continuity_weight", continuity_weight)
     ts, te, w = _check_record(ts, te, sigma)
     names, kinds, u_phys = _parameter_guesses(model, params, bounds)
     n = ts.size

@@ -99,25 +99,38 @@ class _Config(eqx.Module):
     refine_events: bool = eqx.field(static=True)
 
 
+def check_count(name, value, low=1):
+    """Raise a ValueError unless `value` is an integer >= `low` (bools are not counts)."""
+    if isinstance(value, (bool, np.bool_)) or not (isinstance(value, (int, np.integer))
+                                                   and value >= low):
+        raise ValueError(f"{name} = {value!r} is out of range; allowed: integer >= {low}")
+    return int(value)
+
+
+def check_tolerance(name, value):
+    """Raise a ValueError unless `value` is a number in (0, 1) (an rtol or atol)."""
+    if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and np.isfinite(value) and 0 < value < 1):
+        raise ValueError(f"{name} = {value!r} is out of range; allowed: 0 < {name} < 1")
+
+
 def make_config(solver=None, rtol=1e-10, atol=1e-10, max_steps=100_000, max_segments=None,
                 refine_events=None, *, span_periods=1.0):
     """Validate integration options (before tracing) and bundle them."""
     if solver is None:
         solver = default_solver()
     if not isinstance(solver, diffrax.AbstractSolver):
-        raise ValueError(f"solver must be a diffrax solver instance, got {solver!r}")
-    for name, tol in (("rtol", rtol), ("atol", atol)):
-        if not (isinstance(tol, (int, float)) and np.isfinite(tol) and 0 < tol < 1):
-            raise ValueError(f"{name} = {tol!r} is out of range; allowed: 0 < {name} < 1")
-    if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1):
-        raise ValueError(f"max_steps = {max_steps!r} is out of range; allowed: integer >= 1")
+        raise ValueError(f"solver = {solver!r} is not a diffrax solver; allowed: an instance of "
+                         "diffrax.AbstractSolver, e.g. diffrax.Tsit5()")
+    check_tolerance("rtol", rtol)
+    check_tolerance("atol", atol)
+    check_count("max_steps", max_steps)
     if max_segments is None:
         # Enough for every breakpoint plus ~40 contact switches per period.
         max_segments = int(64 * max(1.0, float(span_periods)) + 64)
-    if not (isinstance(max_segments, (int, np.integer)) and max_segments >= 1):
-        raise ValueError(
-            f"max_segments = {max_segments!r} is out of range; allowed: integer >= 1"
-        )
+    check_count("max_segments", max_segments)
+    if refine_events is not None and not isinstance(refine_events, (bool, np.bool_)):
+        raise ValueError(f"refine_events = {refine_events!r}; allowed: None, True or False")
     if refine_events is None:
         refine_events = _needs_refinement(solver)
     return _Config(solver, float(rtol), float(atol), int(max_steps), int(max_segments),
@@ -425,6 +438,25 @@ def _simulate(model, cfg, y0, ts):
     return Solution(ts, ys, status, stats)
 
 
+def _check_times(ts, t0, t1):
+    """Output times: a non-empty, finite, non-decreasing 1-D array within [t0, t1]."""
+    allowed = f"allowed: increasing times in [t0, t1] = [{t0!r}, {t1!r}]"
+    if ts.ndim != 1 or ts.size < 1:
+        raise ValueError(f"ts must be a non-empty 1-D array of times; got shape {ts.shape}")
+    bad = np.flatnonzero(~np.isfinite(ts))
+    if bad.size:
+        raise ValueError(f"ts[{bad[0]}] = {float(ts[bad[0]])!r} is not finite; {allowed}")
+    bad = np.flatnonzero(np.diff(ts) < 0)
+    if bad.size:
+        i = bad[0] + 1
+        raise ValueError(f"ts[{i}] = {float(ts[i])!r} < ts[{i - 1}] = {float(ts[i - 1])!r}: ts "
+                         f"is not increasing; {allowed}")
+    bad = np.flatnonzero((ts < t0) | (ts > t1))
+    if bad.size:
+        raise ValueError(f"ts[{bad[0]}] = {float(ts[bad[0]])!r} is outside [t0, t1] = "
+                         f"[{t0!r}, {t1!r}]; {allowed}")
+
+
 def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0, rtol=1e-10, atol=1e-10,
              solver=None, max_steps=100_000, max_segments=None, refine_events=None,
              throw=True) -> Solution:
@@ -451,6 +483,8 @@ def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0, rtol=1e-10, a
 
     **Returns:** a `Solution` with `ts`, `ys` (float64 with x64 enabled), `status`, `stats`.
     """
+    if _is_concrete(t0) and not np.isfinite(t0):
+        raise ValueError(f"t0 = {t0!r} is not finite; allowed: a finite time t0 < t1")
     if not isinstance(t1, jax.core.Tracer) and not (np.isfinite(t1) and t1 > t0):
         raise ValueError(f"t1 = {t1!r} is out of range; allowed: t1 > t0 = {t0!r}")
     _check_state(y0)
@@ -460,15 +494,9 @@ def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0, rtol=1e-10, a
     if ts is None:
         ts = jnp.stack([jnp.asarray(t0, y0.dtype), jnp.asarray(t1, y0.dtype)])
     else:
+        if not isinstance(ts, jax.core.Tracer) and _is_concrete(t0, t1):
+            _check_times(np.asarray(ts, dtype=float), float(t0), float(t1))
         ts = jnp.asarray(ts, y0.dtype)
-        if not isinstance(ts, jax.core.Tracer):
-            tsn = np.asarray(ts)
-            if tsn.ndim != 1 or tsn.size < 1 or np.any(np.diff(tsn) < 0) or tsn[0] < t0 \
-                    or tsn[-1] > t1:
-                raise ValueError(
-                    "ts must be a non-empty increasing 1-D array within [t0, t1] = "
-                    f"[{t0}, {t1}]; got {tsn.size} values in [{tsn.min()}, {tsn.max()}]"
-                )
         prepend = float(ts[0]) != float(t0)
         if prepend:
             ts = jnp.concatenate([jnp.asarray([t0], y0.dtype), ts])
@@ -553,8 +581,7 @@ def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, e
     """
     for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 1),
                           ("every", every, 1)):
-        if not (isinstance(val, (int, np.integer)) and val >= lo):
-            raise ValueError(f"{name} = {val!r} is out of range; allowed: integer >= {lo}")
+        check_count(name, val, lo)
     _check_state(y0)
     y0 = _as_state(y0)
     _warn_dtype(y0, rtol)

@@ -49,6 +49,7 @@ from ._integrate import (
     _masked_flow,
     _result_status,
     _warn_dtype,
+    check_count,
     make_config,
 )
 from ._models._base import AbstractGearModel
@@ -275,12 +276,6 @@ _ode_jit = eqx.filter_jit(lyapunov_points_ode)
 # public entry point
 
 
-def _check_int(name, value, low):
-    if isinstance(value, bool) or not (isinstance(value, (int, np.integer)) and value >= low):
-        raise ValueError(f"{name} = {value!r} is out of range; allowed: integer >= {low}")
-    return int(value)
-
-
 def default_gear_solver() -> diffrax.AbstractSolver:
     """Default solver of `lyapunov_spectrum` for gear models: `Tsit5` (with event polishing).
 
@@ -336,9 +331,9 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
     **Returns:** a `LyapunovResult` (`exponents` sorted descending, `spread`, `running`,
     `status`, `sum`).
     """
-    n_transient = _check_int("n_transient", n_transient, 0)
-    n_periods = _check_int("n_periods", n_periods, 1)
-    n_blocks = _check_int("n_blocks", n_blocks, 1)
+    n_transient = check_count("n_transient", n_transient, 0)
+    n_periods = check_count("n_periods", n_periods)
+    n_blocks = check_count("n_blocks", n_blocks)
     if isinstance(system, AbstractGearModel):
         if period is not None:
             raise ValueError(

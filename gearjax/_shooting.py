@@ -46,7 +46,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from ._custom_types import Array, Bool, Float, Int
-from ._integrate import _flow, make_config
+from ._integrate import _flow, check_count, check_tolerance, make_config
 from ._models._base import AbstractGearModel
 from ._status import Status, raise_if_failed
 
@@ -354,8 +354,9 @@ def _initial_segments(model, cfg, y0, periods: int, segments: int):
 def check_shooting_options(periods, segments, newton_tol, max_iter, rtol, atol):
     """Validate the options shared by shooting and continuation (before tracing)."""
     for name, val in (("periods", periods), ("segments", segments), ("max_iter", max_iter)):
-        if not (isinstance(val, (int, np.integer)) and not isinstance(val, bool) and val >= 1):
-            raise ValueError(f"{name} = {val!r} is out of range; allowed: integer >= 1")
+        check_count(name, val)
+    check_tolerance("rtol", rtol)
+    check_tolerance("atol", atol)
     if not (isinstance(newton_tol, (int, float)) and np.isfinite(newton_tol)
             and 0 < newton_tol < 1):
         raise ValueError(

@@ -34,7 +34,7 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from ._compat import shard_map_compatible
-from ._integrate import _check_state, make_config, poincare_points
+from ._integrate import _check_state, check_count, make_config, poincare_points
 from ._lyapunov import _finish, _gear_tangent_stage, _gear_transient
 from ._models._base import AbstractGearModel
 from ._status import Status
@@ -139,8 +139,11 @@ def _swept_model(model, names, values):
 
 
 def _check_params(model, params):
-    if not isinstance(params, dict) or not params:
-        raise ValueError("params must be a non-empty dict of name -> array, e.g. {'nu': nus}")
+    allowed = "allowed: a non-empty dict of name -> array, e.g. {'nu': nus}"
+    if not isinstance(params, dict):
+        raise ValueError(f"params = {params!r} is not a dict; {allowed}")
+    if not params:
+        raise ValueError(f"params = {{}} is empty; {allowed}")
     names = tuple(params)
     fields = {f.name for f in dataclasses.fields(model)}
     values, n = [], None
@@ -174,7 +177,8 @@ def _check_params(model, params):
             )
         values.append(arr)
     if n == 0:
-        raise ValueError("params arrays are empty")
+        raise ValueError(f"params[{names[0]!r}] has no values; allowed: at least one value per "
+                         "member")
     # Range checks of the model class, applied to the whole batch at once.
     _swept_model(model, names, [jnp.asarray(v) for v in values]).__check_init__()
     return names, values, n
@@ -314,8 +318,7 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     names, values, n = _check_params(model, params)
     for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 1),
                           ("every", every, 1)):
-        if not (isinstance(val, (int, np.integer)) and val >= lo):
-            raise ValueError(f"{name} = {val!r} is out of range; allowed: integer >= {lo}")
+        check_count(name, val, lo)
     y0 = np.asarray(y0, dtype=float)
     _check_state(y0)
     if y0.ndim == 1:
@@ -324,20 +327,20 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         raise ValueError(f"y0 must have shape (2,) or (batch, 2) = ({n}, 2); got {y0.shape}")
     devices = list(jax.devices() if devices is None else devices)
     n_dev = len(devices)
-    if vmap_size is not None and not (isinstance(vmap_size, (int, np.integer))
-                                      and vmap_size >= 1):
+    if n_dev == 0:
+        raise ValueError("devices = [] is empty; allowed: a non-empty list of jax devices "
+                         "(default None: all of jax.devices())")
+    if vmap_size is not None and (isinstance(vmap_size, bool) or not (
+            isinstance(vmap_size, (int, np.integer)) and vmap_size >= 1)):
         raise ValueError(f"vmap_size = {vmap_size!r} is out of range; allowed: None or an "
                          "integer >= 1")
-    if not (isinstance(n_blocks, (int, np.integer)) and not isinstance(n_blocks, bool)
-            and n_blocks >= 1):
-        raise ValueError(f"n_blocks = {n_blocks!r} is out of range; allowed: integer >= 1")
+    check_count("n_blocks", n_blocks)
     if classify and n_record < 2:
         raise ValueError(f"n_record = {n_record!r} is out of range for classify=True; allowed: "
                          "integer >= 2")
     if chunk_size is None:
         chunk_size = 64 * n_dev
-    if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
-        raise ValueError(f"chunk_size = {chunk_size!r} is out of range; allowed: integer >= 1")
+    check_count("chunk_size", chunk_size)
     chunk_size = min(int(chunk_size), -(-n // n_dev) * n_dev)
     chunk_size = -(-chunk_size // n_dev) * n_dev
     cfg = make_config(solver, rtol, atol, max_steps, max_segments, refine_events,
