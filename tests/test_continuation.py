@@ -1,15 +1,25 @@
 """Pseudo-arclength continuation: a fold, period doublings, branch switching, plotting.
 
-Every located bifurcation is checked three ways: two different step sizes give the same value
-to 1e-6, the test function vanishes there, and brute-force Poincare runs on both sides show the
-change of attractor (period 1 -> period 2 at a period doubling; the upper orbit surviving on
-one side of a fold only).
+Every located bifurcation is checked four ways: two different step sizes give the same value
+to 1e-6, the test function vanishes there, the independent scipy reference confirms it (its FD
+monodromy, tests/reference_tangent.py, at the located parameter and at the package's orbit state
+refined by Newton on the reference's period map: det(M + I) ~ 0 with a sign change a small
+distance on either side for a period doubling; for a fold, det(M - I) ~ 0 there, two reference
+orbits with opposite signs of det(M - I) just inside and none just outside), and brute-force
+Poincare runs on both sides show the change of attractor (period 1 -> period 2 at a period
+doubling; the upper orbit surviving on one side of a fold only). The bifurcation values are not
+asserted as numbers from an earlier run of the package: the reference locates them.
 
 Cases (Tsit5, rtol = atol = 1e-10):
 - fold: Sato model, trapezoidal, zeta = 0.05, B = 0.2, B0 = 1, eta = 50: the primary resonance
-  bends to low nu by contact loss (softening); its upper branch ends at a fold near nu = 0.5148.
+  bends to low nu by contact loss (softening); its upper branch ends at a fold (measured: nu =
+  0.5147524; there the reference's period map returns the package's state to 2e-10 with
+  det(M - I) = 4e-9, and the sqrt-law extrapolation of the reference's two orbits just inside
+  puts its fold 3e-7 away, the extrapolation's own O(delta) error).
 - period doublings: the paper's set nu = 1.5, B = 3.5, B0 = 1, eta = 7, trapezoidal, continued in
-  zeta: period 1 -> 2 near zeta = 0.1674, period 2 -> 4 near zeta = 0.1133.
+  zeta: period 1 -> 2 (measured zeta = 0.1674147), period 2 -> 4 (zeta = 0.1133370); the
+  reference's det(M + I) there is 2e-9 and 1.4e-7 against slopes 3.0 and 188 per unit zeta,
+  i.e. the reference's period doublings lie within 1e-9 of the package's.
 """
 
 import diffrax
@@ -17,6 +27,8 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 import pytest
+from reference import period as ref_period
+from reference_tangent import refine_orbit, sato_monodromy, sato_period_map
 
 import gearjax as gj
 from gearjax._continuation import (
@@ -57,6 +69,38 @@ def assert_liouville(branch):
 
 
 # ---------------------------------------------------------------------------------------------
+# The reference's view of a located bifurcation
+
+
+def reference_test_function(params, y, periods, sign, n_newton=6):
+    """det(M + sign I) of the reference's FD monodromy at its orbit near `y` (`y` refined by
+    Newton on the reference's `periods`-period map); returns (det, refined state, residual,
+    monodromy)."""
+    pT = periods * ref_period(params["nu"])
+    y_ref, residual = refine_orbit(sato_period_map(params), y, 0.0, pT, n_newton=n_newton)
+    mono = sato_monodromy(params, y_ref, p=periods)
+    return np.linalg.det(mono.M + sign * np.eye(2)), y_ref, residual, mono
+
+
+def assert_reference_period_doubling(base, param, value, y, periods, delta=1e-4):
+    """The reference has a period doubling at `value`: det(M + I) vanishes there to the accuracy
+    of the package's location (1e-6 in the parameter, the step-size agreement asserted above)
+    and changes sign between value - delta and value + delta."""
+    dets = {}
+    for d in (-delta, 0.0, delta):
+        det, y_ref, residual, mono = reference_test_function(
+            dict(base, **{param: value + d}), y, periods, +1)
+        assert residual < 1e-10, (d, residual)
+        if d == 0.0:  # the package's orbit is the reference's (measured 3e-11, 1.2e-10)
+            assert np.max(np.abs(y_ref - y)) < 1e-8, (y_ref, y)
+        dets[d] = det
+    assert dets[-delta] * dets[delta] < 0, dets
+    slope = (dets[delta] - dets[-delta]) / (2 * delta)
+    assert abs(dets[0.0] / slope) < 1e-6, (dets, slope)  # the reference's root, from value
+    return dets, slope
+
+
+# ---------------------------------------------------------------------------------------------
 # A fold
 
 
@@ -89,7 +133,53 @@ def test_fold_located(fold_branches):
         assert_liouville(br)
         values.append(f.param_value)
     assert abs(values[0] - values[1]) < 1e-6
-    assert values[0] == pytest.approx(0.51475, abs=1e-4)
+
+
+def test_fold_confirmed_by_reference(fold_branches):
+    """At the located nu the package's orbit is a fixed point of the reference's period map and
+    det(M - I) of the reference's FD monodromy vanishes. At a fold M - I is singular, so Newton
+    on the reference's map is ill-conditioned there (a residual r moves the state by
+    ~sqrt(r)): the residual at the package's state is the well-conditioned statement. The sign
+    change of det(M - I) happens along the branch: just inside (nu + delta) the reference has
+    two orbits near the fold state with opposite signs of det(M - I), at a distance growing like
+    sqrt(delta) (which locates the reference's fold by extrapolation), just outside (nu - delta)
+    none."""
+    f = fold_branches[0].bifurcations[0]
+    nu_f, y_f = f.param_value, np.asarray(f.y)
+    params = dict(nu=nu_f, **FOLD_SET)
+    mono = sato_monodromy(params, y_f)
+    assert mono.fd_error < 1e-8
+    assert np.max(np.abs(mono.y_end - y_f)) < 1e-8  # measured 2e-10
+    assert abs(np.linalg.det(mono.M - np.eye(2))) < 1e-6  # measured 4e-9
+    # Newton on the reference's map (which converges linearly at the double root: 20 steps)
+    # stays within sqrt(residual) of the fold state, and det(M - I) stays small there (measured
+    # 2e-5, against +-0.05 at delta = 1e-4).
+    det0, y_ref, residual, _ = reference_test_function(params, y_f, 1, -1, n_newton=20)
+    assert residual < 1e-10 and np.max(np.abs(y_ref - y_f)) < 1e-3
+    assert abs(det0) < 1e-3
+    null = np.linalg.svd(mono.M - np.eye(2))[2][-1]  # the reference's critical direction
+    half_gap = {}
+    for delta in (1e-4, 4e-4):
+        inside = dict(FOLD_SET, nu=nu_f + delta)
+        pair = []
+        for s in (+1.0, -1.0):
+            start = y_f + s * 4.0 * np.sqrt(delta) * null
+            det, y_s, res_s, _ = reference_test_function(inside, start, 1, -1, n_newton=20)
+            assert res_s < 1e-10, (delta, s, res_s)
+            pair.append((det, y_s))
+        (det_a, y_a), (det_b, y_b) = pair
+        assert det_a * det_b < 0, (delta, det_a, det_b)  # the two sides of the fold
+        half_gap[delta] = 0.5 * np.linalg.norm(y_a - y_b)
+        assert half_gap[delta] > 1e-3
+    # half_gap^2 is linear in nu near a fold: extrapolate to the reference's fold.
+    g1, g4 = half_gap[1e-4] ** 2, half_gap[4e-4] ** 2
+    nu_ref = nu_f + 1e-4 - g1 * 3e-4 / (g4 - g1)
+    assert abs(nu_ref - nu_f) < 2e-6, (nu_ref, nu_f)  # measured 3e-7 (O(delta) curvature)
+    # Outside, no orbit of the reference near the fold state: Newton stalls.
+    outside = dict(FOLD_SET, nu=nu_f - 1e-4)
+    _, residual = refine_orbit(sato_period_map(outside), y_f, 0.0, ref_period(nu_f - 1e-4),
+                               n_newton=20)
+    assert residual > 1e-6, residual
 
 
 def test_fold_confirmed_by_brute_force(fold_branches):
@@ -147,7 +237,11 @@ def test_period_doubling_located(pd_branches):
         assert_liouville(br)
         values.append(p.param_value)
     assert abs(values[0] - values[1]) < 1e-6
-    assert values[0] == pytest.approx(0.16741, abs=1e-4)
+
+
+def test_period_doubling_confirmed_by_reference(pd_branches):
+    p = pd_branches[0].bifurcations_of("period_doubling")[0]
+    assert_reference_period_doubling(PAPER, "zeta", p.param_value, np.asarray(p.y), 1)
 
 
 def test_period_doubling_confirmed_by_brute_force(pd_branches):
@@ -164,10 +258,13 @@ def period_two(pd_branches):
     return switch_branch(pd_branches[0], 0, bounds=(0.1, 0.2), step=0.01)
 
 
-def test_switch_to_period_two_and_next_doubling(period_two):
+def test_switch_to_period_two_and_next_doubling(pd_branches, period_two):
     b2 = period_two
     assert b2.periods == 2 and b2.segments == 2 and b2.termination == "bounds"
-    assert b2.params[0] == pytest.approx(0.16741, abs=1e-3)
+    # It starts at the period doubling of the period-1 branch (checked against the reference in
+    # test_period_doubling_confirmed_by_reference).
+    pd1 = pd_branches[0].bifurcations_of("period_doubling")[0].param_value
+    assert b2.params[0] == pytest.approx(pd1, abs=1e-3)
     # Genuine period-2 orbits: the two half-period states differ.
     gap = np.max(np.abs(b2.segment_states[:, 0] - b2.segment_states[:, 1]), axis=1)
     assert np.all(gap[1:] > 1e-3)
@@ -176,7 +273,8 @@ def test_switch_to_period_two_and_next_doubling(period_two):
     assert len(pds) == 1
     p = pds[0]
     assert p.periods == 2 and p.located and abs(p.test_value) < 1e-8
-    assert p.param_value == pytest.approx(0.11334, abs=1e-4)
+    # The reference's two-period monodromy at the located zeta: det(M + I) ~ 0, sign change.
+    assert_reference_period_doubling(PAPER, "zeta", p.param_value, np.asarray(p.y), 2)
     # Brute force: period 2 above it, period 4 below it.
     delta = 0.005
     assert period_of(attractor(gj.SatoModel(zeta=p.param_value + delta, **PAPER), p.y)) == 2
