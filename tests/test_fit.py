@@ -1,17 +1,25 @@
 """fit and synthetic_transmission_error: recovery, standard errors, gradients, bad inputs.
 
+The fits recover parameters from data made by the independent scipy reference
+(tests/reference.py `sato_reference`, rtol = atol = 1e-12) at the literal true parameters of each
+case, with the measurement model of `synthetic_transmission_error`: the transmission error is the
+model's x (gearjax/_fit.py `_observe`, observation "x") sampled at n evenly spaced times on
+[0, t1], plus Gaussian noise of standard deviation `noise * (max - min)` of the clean signal
+(here drawn by numpy). So a fit is never checked against data from its own package; one test
+checks that `synthetic_transmission_error` itself reproduces the reference-made clean signal.
+
 Each parameter set shares one shape of problem between its tests, so each compiles once per
 session (about 15 s on 2 cores); repeated fits then take well under a second.
 """
 
 import json
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from reference import sato_reference
 
 from gearjax import SatoModel
 from gearjax._fit import (
@@ -42,11 +50,32 @@ CHAOTIC_LONG = dict(CHAOTIC, periods=15, n=301, segments=15)
 Y0 = (0.5, 0.0)
 
 
+NOISE = 0.01
+
+
+class ReferenceData:
+    """A transmission-error record made by the scipy reference: samples `t`, the clean signal
+    `clean` (the reference's x), its states, and `te = clean + noise` (numpy Gaussian noise)."""
+
+    def __init__(self, true, n, periods, key, noise=NOISE):
+        law = true.get("stiffness", "trapezoidal")
+        t1 = periods * 2 * np.pi / true["nu"]
+        self.t = np.linspace(0.0, t1, n)
+        self.states = sato_reference(true["zeta"], true["nu"], true["B"], true["B0"],
+                                     true["eta"], theta=true.get("theta", 0.0), law=law,
+                                     contact_ratio=true.get("contact_ratio", 1.5), y0=Y0,
+                                     ts=self.t)
+        self.clean = self.states[:, 0]
+        self.noise_std = noise * (self.clean.max() - self.clean.min())
+        rng = np.random.default_rng(key)
+        self.te = self.clean + self.noise_std * rng.standard_normal(n)
+
+    def __len__(self):
+        return len(self.t)
+
+
 def _data(case, key=1):
-    true = SatoModel(**case["true"])
-    t1 = case["periods"] * float(true.period)
-    return synthetic_transmission_error(true, Y0, t1, n_samples=case["n"], noise=0.01,
-                                        key=jax.random.key(key))
+    return ReferenceData(case["true"], case["n"], case["periods"], key)
 
 
 def _guess_model(case):
@@ -75,27 +104,42 @@ def back_contact_fit():
     return data, _fit(BACK_CONTACT, data)
 
 
-def test_synthetic_data():
+def test_reference_data():
     data = _data(SEPARATION)
     assert len(data) == SEPARATION["n"]
     assert data.t[0] == 0.0 and np.isclose(data.t[-1], 3 * 2 * np.pi / 1.5)
-    assert np.all(np.diff(data.t) > 0)
-    span = data.clean.max() - data.clean.min()
-    assert np.isclose(data.noise_std, 0.01 * span)
+    np.testing.assert_allclose(data.states[0], Y0, rtol=0, atol=0)
     noise = data.te - data.clean
     assert 0.7 < np.std(noise) / data.noise_std < 1.3
-    # Clean signal against an independent integration (Tsit5 instead of Dopri8).
-    true = SatoModel(**SEPARATION["true"])
-    from gearjax import simulate
-
-    ref = simulate(true, Y0, float(data.t[-1]), ts=data.t, solver=diffrax.Tsit5(), rtol=1e-11,
-                   atol=1e-11)
-    np.testing.assert_allclose(data.clean, np.asarray(ref.ys[:, 0]), atol=1e-7)
     # Tooth separation happens in this record (the case the recovery test needs).
     assert data.clean.min() < 0
+
+
+def test_synthetic_data_equals_reference():
+    """`synthetic_transmission_error` (Dopri8 at 1e-11) against the reference-made record at the
+    same literal parameters: the clean signal is the reference's x, the states its (x, v)."""
+    ref = _data(SEPARATION)
+    true = SatoModel(**SEPARATION["true"])
+    t1 = SEPARATION["periods"] * 2 * np.pi / SEPARATION["true"]["nu"]
+    data = synthetic_transmission_error(true, Y0, t1, n_samples=SEPARATION["n"], noise=NOISE,
+                                        key=jax.random.key(1))
+    assert len(data) == SEPARATION["n"]
+    np.testing.assert_allclose(data.t, ref.t, rtol=1e-15, atol=1e-14)
+    assert np.all(np.diff(data.t) > 0)
+    np.testing.assert_allclose(data.clean, ref.clean, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(data.states, ref.states, rtol=0, atol=1e-7)
+    # The measurement model: noise of std NOISE * range of the clean signal.
+    span = ref.clean.max() - ref.clean.min()
+    assert np.isclose(data.noise_std, NOISE * span, rtol=1e-6)
+    np.testing.assert_allclose(data.sigma, NOISE * span, rtol=1e-6)
+    assert 0.7 < np.std(data.te - data.clean) / data.noise_std < 1.3
     by_rate = synthetic_transmission_error(true, Y0, 2.0, sample_rate=10.0, noise=0.0)
     assert len(by_rate) == 21 and by_rate.sigma is None
     np.testing.assert_array_equal(by_rate.te, by_rate.clean)
+    np.testing.assert_allclose(by_rate.t, np.arange(21) / 10.0, atol=1e-15)
+    ref_rate = sato_reference(0.08, 1.5, 3.5, 1.0, 7.0, contact_ratio=1.5, y0=Y0,
+                              ts=np.arange(21) / 10.0)
+    np.testing.assert_allclose(by_rate.clean, ref_rate[:, 0], rtol=0, atol=1e-7)
 
 
 def test_recovery_separation():
