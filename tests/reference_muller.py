@@ -34,10 +34,12 @@ import math
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 __all__ = ["MullerParams", "deviation", "mesh_force", "muller_reference"]
 
 DRIVE, FREE, BACK = "drive", "free", "back"
+_FIRST_STEP = 1e-8  # first step of a solve that restarts at a switch (see muller_reference)
 
 
 class MullerParams:
@@ -115,14 +117,57 @@ def _decide(p, tooth, t, x, v, zone, band):
     return BACK if gap_back > 0 else FREE
 
 
-def muller_reference(p: MullerParams, y0, ts, t0=0.0, rtol=1e-12, atol=1e-12, max_restarts=None):
+def _band(p: MullerParams) -> float:
+    """Width of the boundary band of :func:`_decide` (rounding of a located switch)."""
+    return 1e-9 * (1.0 + (abs(p.eta) if math.isfinite(p.eta) else 0.0))
+
+
+def _bisect_first(f, a: float, b: float) -> float:
+    """First root of ``f`` on ``[a, b]`` with ``f(b) > 0``, ``f(a) <= 0`` (``f`` continuous).
+
+    ``f(a) < 0``: ``brentq``.  ``f(a) == 0`` (rounding right after a switch): the interval is
+    sampled, geometrically refined towards ``a``, for a point with ``f < 0``; the sign change after
+    it is polished by ``brentq``; with none, ``a`` is returned.
+    """
+    if f(a) < 0.0:
+        return brentq(f, a, b, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+    w = b - a
+    s = np.unique(np.concatenate([a + w * 2.0 ** -np.arange(45.0, 0.0, -1.0),
+                                  a + w * np.linspace(0.0, 1.0, 65)[1:]]))
+    fs = np.array([f(q) for q in s])
+    neg = np.nonzero(fs < 0.0)[0]
+    if len(neg) == 0:
+        return a
+    j = neg[0] + np.nonzero(fs[neg[0]:] > 0.0)[0][0]
+    return brentq(f, s[j - 1], s[j], xtol=1e-15, rtol=4 * np.finfo(float).eps)
+
+
+def muller_reference(p: MullerParams, y0, ts, t0=0.0, rtol=1e-12, atol=1e-12, max_restarts=None,
+                     grazing=True, return_events=False):
     """States of the Müller model at the times ``ts`` (increasing, ``>= t0``), from ``y0``.
 
-    Returns an array ``(len(ts), 2)`` and, as a second value, the number of located switches.
+    Returns an array ``(len(ts), 2)`` and, as a second value, the number of located switches;
+    with ``return_events=True`` a third value, a dict: ``"switches"``, the list of switches ``(t,
+    tooth, old state, new state)`` (pairs that switch together, a tie, are one entry: the pair
+    that triggered), and ``"grazing_recovered"``, the number of switches found by the check below.
+
+    Grazing: ``solve_ivp`` compares the sign of an event function only at accepted steps, so a gap
+    that crosses its boundary and comes back within one step is invisible to it (a flank touched
+    for a moment, or a contact lost for a moment). With ``grazing=True`` each watched gap's time
+    derivative (``v - de/dt`` for the drive gap ``x - e``, ``-v - de/dt`` for the back gap ``-x -
+    eta - e^b``) is also a non-terminal event, in the direction of a maximum of ``direction *
+    gap``; at each such extremum (located by scipy on the step's dense output) a positive
+    ``direction * gap`` without a reported crossing means the boundary was crossed unseen: the
+    first crossing is located by ``brentq`` on the dense output between the last accepted step
+    before the extremum and the extremum (``xtol = 1e-15``) and taken as the switch. What remains
+    invisible is a gap with two extrema between two accepted steps and, like any sign-based check,
+    a maximum that lies within rounding of the boundary. The same check is ``tests/reference.py``'s
+    for the Sato model, written again here so that the two references share no code.
     """
     ts = np.asarray(ts, dtype=float)
     T, t_double = p.T, (p.eps - 1) * p.T
-    band = 1e-9 * (1 + abs(p.eta))
+    band = _band(p)
+    back_flank = math.isfinite(p.eta)
     t_end = float(ts[-1])
     m0, m1 = math.floor(t0 / T) - 1, math.ceil(t_end / T) + 1
     breaks = [m * T + o for m in range(m0, m1 + 1) for o in (0.0, t_double)]
@@ -137,7 +182,9 @@ def muller_reference(p: MullerParams, y0, ts, t0=0.0, rtol=1e-12, atol=1e-12, ma
         merged.append(s)
     t, y = float(t0), np.asarray(y0, dtype=float).copy()
     states: dict[int, str] = {}
-    out, n_switches, restarts = {}, 0, 0
+    out, n_switches, restarts, n_grazing = {}, 0, 0, 0
+    switched = False
+    switches = []
     max_restarts = max_restarts or 200 * len(merged) + 1000
     for stop in merged:
         if stop <= t:
@@ -168,7 +215,8 @@ def muller_reference(p: MullerParams, y0, ts, t0=0.0, rtol=1e-12, atol=1e-12, ma
                 acc = p.B0 + p.B * math.cos(p.nu * tt + p.theta) - 2 * p.zeta * v - force
                 return [v, acc]
 
-            events, labels = [], []
+            # (gap, direction, tooth, target, gap rate): gap crossing zero in direction switches
+            cands = []
             for n, st in snap.items():
                 def gap_drive(tt, yy, n=n):
                     return yy[0] - deviation(p, n, tt, zones[n])[0]
@@ -176,27 +224,81 @@ def muller_reference(p: MullerParams, y0, ts, t0=0.0, rtol=1e-12, atol=1e-12, ma
                 def gap_back(tt, yy, n=n):
                     return -yy[0] - p.eta - deviation(p, n, tt, zones[n])[1]
 
+                def rate_drive(tt, yy, n=n):
+                    return yy[1] - deviation(p, n, tt, zones[n])[2]
+
+                def rate_back(tt, yy, n=n):
+                    return -yy[1] - deviation(p, n, tt, zones[n])[2]
+
                 if st == DRIVE:
-                    cands = [(gap_drive, -1, FREE)]
+                    cands.append((gap_drive, -1, n, FREE, rate_drive))
                 elif st == BACK:
-                    cands = [(gap_back, -1, FREE)]
+                    cands.append((gap_back, -1, n, FREE, rate_back))
                 else:
-                    cands = [(gap_drive, +1, DRIVE), (gap_back, +1, BACK)]
-                for fn, direction, target in cands:
-                    fn.terminal = True
-                    fn.direction = direction
+                    cands.append((gap_drive, +1, n, DRIVE, rate_drive))
+                    if back_flank:
+                        cands.append((gap_back, +1, n, BACK, rate_back))
+            events = []
+            for gap, direction, *_ in cands:
+                fn = (lambda g: (lambda tt, yy: g(tt, yy)))(gap)
+                fn.terminal, fn.direction = True, direction
+                events.append(fn)
+            if grazing:
+                for _gap, direction, _n, _target, rate in cands:
+                    fn = (lambda r: (lambda tt, yy: r(tt, yy)))(rate)
+                    fn.terminal, fn.direction = False, -direction  # max of direction * gap
                     events.append(fn)
-                    labels.append((n, target))
+            # Right after a switch the switched gap is a rounding error off zero: a first step
+            # that passed over a short excursion would end on the far side, and scipy's brentq,
+            # started from that near-zero value, could return the restart time itself (measured on
+            # the grazing test: a zero-length sojourn, then the same crossing again, forever). A
+            # short first step (DOP853 grows steps at most tenfold a step) moves the gap clear of
+            # rounding first: |gap'| * 1e-8 >> 1e-16 |x| for |gap'| >> 1e-8 |x|.
+            first = min(_FIRST_STEP, stop - t) if switched else None
             sol = solve_ivp(rhs, (t, stop), y, method="DOP853", rtol=rtol, atol=atol,
-                            events=events or None)
+                            events=events or None, dense_output=grazing and bool(cands),
+                            first_step=first)
+            switched = False
             if sol.status < 0:
                 raise RuntimeError(f"muller_reference: solve_ivp failed: {sol.message}")
+            hit = None  # (time, state, candidate index)
             if sol.status == 1:
-                hits = [(te[0], i) for i, te in enumerate(sol.t_events) if len(te)]
-                t_hit, i_hit = min(hits)
-                y = np.asarray(sol.y_events[i_hit][0], dtype=float)
-                t = float(t_hit)
-                n_hit, target = labels[i_hit]
+                for i in range(len(cands)):
+                    if len(sol.t_events[i]) and (hit is None or sol.t_events[i][0] < hit[0]):
+                        hit = (float(sol.t_events[i][0]), np.asarray(sol.y_events[i][0]), i)
+            if grazing and cands:
+                # Crossings scipy did not report: a watched quantity direction * gap that is
+                # positive at an extremum inside a step, or at an accepted step point (possible
+                # when a restart state lies a rounding error past its boundary, so that scipy's
+                # sign test is already "crossed" at the start).
+                steps = np.asarray(sol.t, dtype=float)
+                for i, (gap, direction, *_) in enumerate(cands):
+                    probes = [(float(tm), np.asarray(ym)) for tm, ym in
+                              zip(sol.t_events[len(cands) + i], sol.y_events[len(cands) + i])]
+                    probes += [(float(tk), sol.y[:, k]) for k, tk in enumerate(steps) if k > 0]
+                    for tm, ym in sorted(probes, key=lambda q: q[0]):
+                        if tm <= t or (hit is not None and tm >= hit[0]):
+                            continue
+                        if direction * gap(tm, ym) <= 0.0:
+                            continue
+                        before = steps[steps < tm]
+                        ta = float(before[-1]) if len(before) else t
+
+                        def f(s, gap=gap, direction=direction):
+                            return direction * gap(s, sol.sol(s))
+
+                        if f(ta) > 0.0:
+                            ta = t
+                        te = _bisect_first(f, ta, tm)
+                        if hit is None or te < hit[0]:
+                            hit = (te, np.asarray(sol.sol(te), dtype=float), i)
+                            n_grazing += 1
+                        break
+            if hit is not None:
+                t, y = hit[0], hit[1].copy()
+                switched = True
+                _gap, _direction, n_hit, target, _rate = cands[hit[2]]
+                switches.append((t, n_hit, states[n_hit], target))
                 states[n_hit] = target
                 n_switches += 1
                 # Pairs on a boundary at the same instant (equal deviations): re-read them.
@@ -207,4 +309,6 @@ def muller_reference(p: MullerParams, y0, ts, t0=0.0, rtol=1e-12, atol=1e-12, ma
                 t, y = stop, sol.y[:, -1].copy()
         out[stop] = y.copy()
     result = np.array([out[min(out, key=lambda s, q=q: abs(s - q))] for q in ts])
+    if return_events:
+        return result, n_switches, {"switches": switches, "grazing_recovered": n_grazing}
     return result, n_switches

@@ -285,6 +285,84 @@ def test_comparison_can_fail():
     assert np.abs(yr - yc).max() > 1e-8
 
 
+def test_closed_form_can_fail():
+    """The closed form's agreement with an independent formula is not vacuous: started on the
+    linear steady state of k0 = 0.9 (no contact loss), the closed form stays on it to 1e-12; with
+    k0 changed by 1 % on its side only it leaves it by far more (measured: 2.4e-2, and the same
+    for sato_reference)."""
+    zeta, k0, B, B0, eta = 0.05, 0.9, 0.5, 1.0, 2.0
+    ts = np.linspace(0.0, 10 * T, 81)
+    xs, vs = linear_steady_state(zeta, k0, NU, B, B0, 0.0, ts)
+    kw = dict(zeta=zeta, nu=NU, B=B, B0=B0, eta=eta, y0=(xs[0], vs[0]), ts=ts)
+    exact = np.column_stack([xs, vs])
+    assert np.abs(rectangular_closed_form(law=k0, **kw) - exact).max() < 1e-12
+    assert np.abs(rectangular_closed_form(law=1.01 * k0, **kw) - exact).max() > 1e-4
+    assert np.abs(sato_reference(law=1.01 * k0, **kw) - exact).max() > 1e-4
+
+
+def _literal_k(law, t, low=0.6, frac=0.1, amp=0.2, contact_ratio=1.5):
+    """The stiffness laws of MODELS.md section 1, written out again (t_II = (eps - 1) T)."""
+    tII = (contact_ratio - 1.0) * T
+    c = t % T
+    if law == "trapezoidal":
+        if c < frac * tII:
+            return 4.0 * c / tII + 0.6
+        if c < (1.0 - frac) * tII:
+            return 1.0
+        return -4.0 * c / tII + 4.6 if c < tII else low
+    if law == "rectangular":
+        return 1.0 if c < tII else low
+    return 0.8 + amp * math.cos(NU * t)
+
+
+def _naive_literal(law, ts, zeta, eta, max_step=2e-2, **change):
+    """DOP853 on the plain right-hand side with the literal law, restarted at the law's own
+    breakpoints (so that its jumps and kinks in t do not cross a step), but with no contact events:
+    the kinks of g in x cost only local accuracy at max_step = 0.02 (measured: ~5e-11)."""
+    tII, frac = 0.5 * T, change.get("frac", 0.1)
+    offs = {"trapezoidal": [0.0, frac * tII, (1 - frac) * tII, tII], "rectangular": [0.0, tII],
+            "sinusoidal": [0.0]}[law]
+    stops = sorted({n * T + o for n in range(int(ts[-1] / T) + 2) for o in offs} | set(ts))
+    stops = [s for s in stops if s <= ts[-1]]
+
+    def rhs(t, y, lo, hi):
+        x, v = y
+        tt = min(max(t, lo + 1e-13 * (hi - lo)), hi - 1e-13 * (hi - lo))  # the piece's own formula
+        g = x if x >= 0.0 else (0.0 if x > -eta else x + eta)
+        k = _literal_k(law, tt, **change)
+        return [v, 3.5 * math.cos(NU * t) + 1.0 - 2.0 * zeta * v - k * g]
+
+    y, out = np.zeros(2), {0.0: np.zeros(2)}
+    for lo, hi in zip(stops[:-1], stops[1:]):
+        s = solve_ivp(rhs, (lo, hi), y, method="DOP853", rtol=1e-12, atol=1e-12,
+                      max_step=max_step, args=(lo, hi))
+        y = s.y[:, -1]
+        out[hi] = y.copy()
+    return np.array([out[t] for t in ts])
+
+
+@pytest.mark.parametrize("law, change", [("trapezoidal", dict(low=0.606)),
+                                         ("trapezoidal", dict(frac=0.101)),
+                                         ("rectangular", dict(low=0.606)),
+                                         ("sinusoidal", dict(amp=0.202))])
+def test_each_law_against_its_literal_formula_and_can_fail(law, change):
+    """Each stiffness law of the references equals the formula of MODELS.md written out here (2
+    periods with contact loss, 1e-8; measured ~5e-11), and a 1 % change of one of its numbers (the
+    single-contact level, the breakpoint fraction 0.1, the sinusoid's amplitude) on the literal
+    side is detected (measured: 1.9e-5 for the fraction, ~1e-2 for the others). The rectangular law
+    is checked in both references, solve_ivp and closed form."""
+    zeta, eta = 0.02, 2.0
+    ts = np.linspace(0.0, 2 * T, 17)
+    refs = [sato_reference(zeta, NU, 3.5, 1.0, eta, law=law, ts=ts)]
+    if law == "rectangular":
+        refs.append(rectangular_closed_form(zeta, NU, 3.5, 1.0, eta, ts=ts))
+    plain = _naive_literal(law, ts, zeta, eta)
+    changed = _naive_literal(law, ts, zeta, eta, **change)
+    for ref in refs:
+        assert np.abs(ref - plain).max() < 1e-8
+        assert np.abs(ref - changed).max() > 1e-6
+
+
 def test_closed_form_grid_step_independence():
     """The oracle does not depend on its bracketing grid (beyond amplified rounding)."""
     ts = np.linspace(0.0, 10 * T, 81)
