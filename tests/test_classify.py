@@ -7,6 +7,8 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 import pytest
+from reference import period as ref_period
+from reference_tangent import refine_orbit, sato_monodromy, sato_period_map
 from scipy.integrate import solve_ivp
 
 import gearjax
@@ -185,7 +187,8 @@ def test_linear_response_is_period_one():
 def test_regime_map_periodic_and_period_two():
     # Sinusoidal stiffness (the paper's Fig. 4 law, zeta = 0.08, eta = 7): at nu = 1.5 the
     # paper's B = 3.5 gives a period-2 orbit with contact loss, B = 1 a period-1 orbit.
-    base = gearjax.SatoModel(0.08, 1.5, 3.5, 1.0, 7.0, stiffness="sinusoidal")
+    fig4 = dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="sinusoidal")
+    base = gearjax.SatoModel(**fig4)
     grid = product_grid(nu=jnp.array([1.5, 2.0]), B=jnp.array([1.0, 3.5]))
     res = regime_map(base, grid, jnp.zeros(2), 800, 32, 100, batch_size=3)
     assert isinstance(res, RegimeMap) and res.names == ("nu", "B")
@@ -201,6 +204,16 @@ def test_regime_map_periodic_and_period_two():
     np.testing.assert_allclose(res.points[1], sec.ys, atol=1e-9)
     # The period-2 orbit touches the back flank or separates (not the linear response).
     assert float(jnp.min(res.points[1, :, 0])) < 0
+    # Against the independent reference: the section points are on the reference's period-2
+    # orbit (Newton on its two-period map), and the exponents are ln|mu_i| / 2T of its FD
+    # monodromy, to the 1/N convergence of the Benettin estimate (N = 100 periods).
+    y_pkg = np.asarray(res.points[1, -1])
+    pT = 2 * ref_period(fig4["nu"])
+    y_ref, residual = refine_orbit(sato_period_map(fig4), y_pkg, 0.0, pT)
+    assert residual < 1e-10 and np.max(np.abs(y_ref - y_pkg)) < 1e-8
+    mono = sato_monodromy(fig4, y_ref, p=2)
+    floquet = np.sort(np.log(np.abs(mono.multipliers)) / pT)[::-1]
+    assert np.all(np.abs(np.asarray(res.exponents[1]) - floquet) < 5.0 / (100 * pT / 2))
 
 
 # -------------------------------------------------------------------------------------------------
