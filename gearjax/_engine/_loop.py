@@ -38,7 +38,7 @@ from . import _method
 from ._trig import with_fast_trig
 
 _NEWTON_EVENT_ITERATIONS = 4
-_GRAZE_ITERATIONS = 2
+_GRAZE_ITERATIONS = 1
 # A located switch is accepted when its condition is below this (in the condition's units, x
 # for the gear models): a switch placed 1e-9 off the boundary changes the state by O(1e-18),
 # the vector field being continuous there.
@@ -86,8 +86,6 @@ class _Config(eqx.Module):
     method: _method.Method = eqx.field(static=True)
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
-    max_steps: int = eqx.field(static=True)
-    n_transient: int = eqx.field(static=True)
     n_record: int = eqx.field(static=True)
     every: int = eqx.field(static=True)
     lanes: int = eqx.field(static=True)
@@ -128,9 +126,77 @@ def _initial_step(cfg, f, t0, y0):
     return lax.stop_gradient(jnp.minimum(100 * h0, h1))
 
 
-def _lane_step(cfg, model_static, leaves, s: _Lanes):
-    """One fused step of one lane. Returns the new lane state and `(record index, point)`."""
+def _materialize(tree):
+    """Values computed once and stored, not recomputed by every fusion that reads them.
+
+    XLA on CPU fuses cheap elementwise producers into each of their consumers, recomputing them
+    there; the lane step has one consumer fusion per output field, so its decision chain was
+    computed ~15 times over (measured: 4x the multiplies of the jaxpr, ~1.7 us per
+    lane-iteration). `lax.optimization_barrier` does not stop this on CPU; a reduction does
+    (it ends a fusion): the maximum of the value and the smallest element of its dtype is the
+    value itself, bit for bit (NaN included), with the tangent passed through.
+    """
+
+    def one(x):
+        x = jnp.asarray(x)
+        if x.dtype == jnp.bool_:
+            return jnp.any(jnp.stack([x, jnp.zeros_like(x)]), axis=0)
+        low = -jnp.inf if jnp.issubdtype(x.dtype, jnp.floating) else jnp.iinfo(x.dtype).min
+        return jnp.max(jnp.stack([x, jnp.full_like(x, low)]), axis=0)
+
+    return jax.tree_util.tree_map(one, tree)
+
+
+def _select(index, values):
+    """`values[index]` for a short static list, as a chain of selects (no gather)."""
+    out = values[-1]
+    for k in range(len(values) - 2, -1, -1):
+        out = jnp.where(index == k, values[k], out)
+    return out
+
+
+def _locate(g_dg, a0, ga, b0, gb, n_iter):
+    """First downward zero of a scalar `g` on the bracket `[a0, b0]` (`g(a0) = ga > 0 >= gb =
+    g(b0)`) by safeguarded Newton: a regula-falsi start, then `n_iter` always-executed Newton
+    steps, each replaced by the regula-falsi point of the current bracket when it leaves the
+    bracket (bisection when that stalls). `g_dg(th) -> (g, g')`. Returns the last iterate
+    (under `stop_gradient`; the caller adds the implicit-function tangent) and the final
+    bracket width."""
+    sg = lax.stop_gradient
+
+    def falsi(a, b, ga, gb):
+        denom = ga - gb
+        frac = jnp.where(denom > 0, ga / jnp.where(denom > 0, denom, 1.0), 0.5)
+        # Keep away from the ends (regula falsi stalls on one side of a curved function).
+        return a + jnp.clip(frac, 0.01, 0.99) * (b - a)
+
+    a, b = a0, b0
+    th = sg(falsi(a, b, ga, gb))
+    for _ in range(n_iter):
+        gt, dgt = g_dg(th)
+        gt, dgt = sg(gt), sg(dgt)
+        pos = gt > 0
+        a = jnp.where(pos, th, a)
+        ga = jnp.where(pos, gt, ga)
+        b = jnp.where(pos, b, th)
+        gb = jnp.where(pos, gb, gt)
+        th_n = th - gt / dgt
+        bad = ~((th_n >= a) & (th_n <= b))
+        # An exact zero stays put (a Newton step from it would be flagged as leaving).
+        th = jnp.where(gt == 0, th, jnp.where(bad, falsi(a, b, ga, gb), th_n))
+        th, a, b, ga, gb = _materialize((th, a, b, ga, gb))
+    return th, b - a
+
+
+def _lane_step(cfg, model_static, n_transient, max_steps, leaves, s: _Lanes):
+    """One fused step of one lane. Returns the new lane state and `(record index, point)`.
+
+    Written without reductions or gathers over the small static axes (state components, event
+    conditions, pieces): under vmap each of those ends an XLA fusion, and the loop's cost is
+    the number of fusions (measured: 83 fusions per iteration cost ~2 us per lane-iteration).
+    """
     meth = cfg.method
+    sg = lax.stop_gradient
     model = eqx.combine(leaves, model_static)
     vf, conds = _model_fns(model_static, cfg)
     dtype = s.y.dtype
@@ -139,12 +205,11 @@ def _lane_step(cfg, model_static, leaves, s: _Lanes):
     n_pieces = offsets.shape[0] - 1
     mf = s.m.astype(dtype)
     tp = mf * period
-    last_piece = s.piece >= n_pieces - 1
-    t_end = jnp.where(last_piece, (mf + 1) * period,
-                      tp + offsets[jnp.minimum(s.piece + 1, n_pieces)])
+    ends = [tp + offsets[k + 1] for k in range(n_pieces - 1)] + [(mf + 1) * period]
+    t_end = _select(s.piece, ends)
     remaining = t_end - s.t
     pending = s.pending >= 0
-    h_free = jnp.where(pending, s.h, lax.stop_gradient(s.h))
+    h_free = jnp.where(pending, s.h, sg(s.h))
     clip = h_free >= remaining
     h = jnp.where(clip, remaining, h_free)
 
@@ -156,23 +221,28 @@ def _lane_step(cfg, model_static, leaves, s: _Lanes):
 
     f0 = f(s.t, s.y)
     y1, err, fs, newton_ok = _method.rk_step(meth, f, s.t, s.y, h, f0, scale_fn)
-    if meth.last_stage_is_solution:
-        f1 = fs[-1]
-    else:
-        f1 = f(s.t + h, y1)
-    scaled = jnp.max(jnp.abs(err) / _scale(cfg, s.y, y1))
-    finite = jnp.all(jnp.isfinite(y1)) & jnp.isfinite(scaled)
+    f1 = fs[-1] if meth.last_stage_is_solution else f(s.t + h, y1)
+    # Materialise the step once: otherwise XLA duplicates the (cheap, elementwise) stage chain
+    # into every fusion that reads it (measured: 4x the multiplies of the jaxpr, 2 us per
+    # lane-iteration).
+    y1, err, fs, f1, newton_ok = _materialize((y1, err, fs, f1, newton_ok))
+    scaled = _method.max_over(jnp.abs(err) / _scale(cfg, s.y, y1))
+    finite = _method.all_finite(y1) & jnp.isfinite(scaled)
     scaled = jnp.where(finite & newton_ok, scaled, jnp.inf)
     accept = scaled < 1.0
     safe = jnp.where((scaled > 0) & jnp.isfinite(scaled), scaled, 1.0)
     raw = _SAFETY * safe ** (-1.0 / meth.error_order)
     raw = jnp.where(scaled == 0, _FACTOR_MAX, jnp.where(jnp.isfinite(scaled), raw, 0.0))
-    factor = jnp.clip(raw, jnp.where(accept, 1.0, _FACTOR_MIN),
-                      jnp.where(accept, _FACTOR_MAX, _SAFETY))
-    factor = lax.stop_gradient(factor)
+    factor = sg(jnp.clip(raw, jnp.where(accept, 1.0, _FACTOR_MIN),
+                         jnp.where(accept, _FACTOR_MAX, _SAFETY)))
+
+    coeffs = _materialize(_method.dense_coeffs(meth, s.y, y1, h, fs, f1))
 
     def y_at(th):
-        return _method.dense(meth, s.y, y1, h, fs, f1, th)
+        return _method.dense_eval(s.y, coeffs, th)
+
+    def g_all(th):
+        return conds(leaves, s.t + th * h, y_at(th), s.mode, s.piece, tp)
 
     n_ev = model.n_events
     event = jnp.zeros((), bool)
@@ -180,156 +250,195 @@ def _lane_step(cfg, model_static, leaves, s: _Lanes):
     theta_e = jnp.ones((), dtype)
     j_star = jnp.zeros((), jnp.int32)
     if n_ev > 0:
-        idx = jnp.arange(n_ev)
-
-        def g_one(th, j):
-            return conds(leaves, s.t + th * h, y_at(th), s.mode, s.piece, tp)[j]
-
-        def g_vec(th):
-            return jax.vmap(g_one)(th, idx)
-
-        def dg_vec(th):
-            return jax.jvp(g_vec, (th,), (jnp.ones_like(th),))
-
-        zeros = jnp.zeros((n_ev,), dtype)
-        ones = jnp.ones((n_ev,), dtype)
+        one = jnp.ones((), dtype)
         g0 = conds(leaves, s.t, s.y, s.mode, s.piece, tp)
         g1 = conds(leaves, s.t + h, y1, s.mode, s.piece, tp)
-        _, dg0 = dg_vec(zeros)
-        _, dg1 = dg_vec(ones)
-        # Grazing: the minimum of the condition's cubic Hermite fit on the step, refined by
-        # Newton on the dense output's derivative, then the condition evaluated there.
-        ca = 2 * g0 + dg0 - 2 * g1 + dg1
-        cb = -3 * g0 - 2 * dg0 + 3 * g1 - dg1
-        cc = dg0
-        disc = cb * cb - 3 * ca * cc
-        sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-        den1 = cb + sq
-        den2 = 3 * ca
-        th_m = jnp.where(cb >= 0, -cc / jnp.where(den1 == 0, 1.0, den1),
-                         (sq - cb) / jnp.where(den2 == 0, 1.0, den2))
-        has_min = (disc > 0) & jnp.where(cb >= 0, den1 != 0, den2 != 0)
-        th_m = lax.stop_gradient(jnp.clip(jnp.where(has_min, th_m, 0.5), 0.0, 1.0))
-        for _ in range(_GRAZE_ITERATIONS):
-            d1, d2 = jax.jvp(lambda th: dg_vec(th)[1], (th_m,), (ones,))
-            step_ = d1 / jnp.where(d2 > 0, d2, 1.0)
-            th_m = lax.stop_gradient(jnp.clip(jnp.where(d2 > 0, th_m - step_, th_m), 0.0, 1.0))
-        g_m = g_vec(th_m)
-        interior = has_min & (th_m > 0) & (th_m < 1)
-        dip = interior & (g_m < 0)
-        cross = g1 < 0
-        graze = (g0 >= 0) & (g1 >= 0) & dip
-        flag = accept & (cross | graze) & (idx != s.pending)
-        # Bracket [0, b] of the first downward crossing: b is the dense output's minimum when it
-        # dips below zero (the first of possibly several crossings), else the step's end.
-        b = lax.stop_gradient(jnp.where(dip, th_m, ones))
-        gb = jnp.where(dip, g_m, g1)
-        a = zeros
-        ga = g0
-        at_start = g0 <= 0
-        denom = ga - gb
-        th = jnp.where(denom > 0, ga / jnp.where(denom > 0, denom, 1.0), 0.5) * b
-        th = lax.stop_gradient(jnp.clip(th, 0.0, 1.0))
-        th_best = b
-        g_best = jnp.abs(gb)
-        for _ in range(_NEWTON_EVENT_ITERATIONS):
-            gt, dgt = dg_vec(th)
-            better = jnp.abs(gt) < g_best
-            th_best = jnp.where(better, th, th_best)
-            g_best = jnp.where(better, jnp.abs(gt), g_best)
-            a = jnp.where(gt > 0, th, a)
-            b = jnp.where(gt > 0, b, th)
-            th_n = th - gt / dgt
-            # Safeguard: a Newton step leaving the bracket (or not finite) is a bisection.
-            bad = ~((th_n >= a) & (th_n <= b))
-            th = lax.stop_gradient(jnp.where(gt == 0, th, jnp.where(bad, 0.5 * (a + b), th_n)))
-        gt, dgt = dg_vec(th)
-        better = jnp.abs(gt) < g_best
-        th = lax.stop_gradient(jnp.where(better, th, th_best))
-        gt, dgt = dg_vec(th)
-        converged = (jnp.abs(gt) <= _EVENT_TOL) | ((b - a) * jnp.abs(h) <= 1e-14 * (
+        _, dg0 = jax.jvp(g_all, (jnp.zeros((), dtype),), (one,))
+        _, dg1 = jax.jvp(g_all, (one,), (one,))
+        g0, g1, dg0, dg1 = _materialize((g0, g1, dg0, dg1))
+        # Per condition: is there a downward crossing on the step, on which bracket [a, b],
+        # and a first estimate of where (regula falsi). Only the earliest candidate is then
+        # located by Newton (locating every condition costs E times as much).
+        key_best = jnp.full((), 2.0, dtype)
+        j_star = jnp.zeros((), jnp.int32)
+        a_star, b_star, ga_star, gb_star = 0 * one, one, one, -one
+        at_start_star = jnp.zeros((), bool)
+        any_flag = jnp.zeros((), bool)
+        for j in range(n_ev):
+            a0, b0, c0, d1_ = g0[j], g1[j], dg0[j], dg1[j]
+            # The stationary point of the condition's cubic Hermite fit on the step (its
+            # minimum when the condition starts decreasing, its maximum when it starts
+            # increasing), refined by one Newton step on the dense output's derivative, and
+            # the condition there.
+            ca = 2 * a0 + c0 - 2 * b0 + d1_
+            cb = -3 * a0 - 2 * c0 + 3 * b0 - d1_
+            disc = cb * cb - 3 * ca * c0
+            sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+
+            def safe_div(n, d):
+                return n / jnp.where(d == 0, 1.0, d)
+
+            pos = cb >= 0
+            r_min = jnp.where(pos, -safe_div(c0, cb + sq), safe_div(sq - cb, 3 * ca))
+            r_max = jnp.where(pos, -safe_div(cb + sq, 3 * ca), safe_div(c0, sq - cb))
+            den_ok = jnp.where(pos, jnp.where(c0 < 0, cb + sq, ca) != 0,
+                               jnp.where(c0 < 0, ca, sq - cb) != 0)
+            decreasing = c0 < 0
+            th_s = jnp.where(decreasing, r_min, r_max)
+            valid = (disc > 0) & den_ok & (th_s > 0) & (th_s < 1)
+            th_s = sg(jnp.clip(jnp.where(valid, th_s, 0.5), 0.0, 1.0))
+
+            def dg_j(th, j=j):
+                return jax.jvp(g_all, (th,), (one,))[1][j]
+
+            for _ in range(_GRAZE_ITERATIONS):
+                d1, d2 = jax.jvp(dg_j, (th_s,), (one,))
+                curv_ok = jnp.where(decreasing, d2 > 0, d2 < 0)
+                th_s = sg(jnp.clip(jnp.where(curv_ok, th_s - safe_div(d1, d2), th_s), 0, 1))
+            th_s = _materialize(th_s)
+            g_s = sg(g_all(th_s)[j])
+            inside = (th_s > 0) & (th_s < 1) & valid
+            # Started inside: a crossing at the end, or (grazing) a dip below zero inside the
+            # step, whose first crossing lies before the minimum.
+            dip = inside & decreasing & (g_s < 0)
+            # Started on the boundary (just after a switch, within rounding of it) moving in:
+            # a crossing at the end lies after the condition's maximum; with no positive
+            # maximum the trajectory never entered and switches back at once.
+            peak = inside & ~decreasing & (g_s > 0)
+            started_in = a0 > 0
+            cross = jnp.where(started_in, (b0 < 0) | dip, b0 < 0)
+            flag = accept & cross & (s.pending != j)
+            at_start = ~started_in & ~((c0 > 0) & peak)
+            a = jnp.where(started_in, 0 * one, th_s)
+            ga = jnp.where(started_in, a0, g_s)
+            b = jnp.where(started_in & dip, th_s, one)
+            gb = jnp.where(started_in & dip, g_s, b0)
+            denom = ga - gb
+            est = jnp.where(at_start, 0.0, a + jnp.where(denom > 0, safe_div(ga, denom), 0.5)
+                            * (b - a))
+            key = jnp.where(flag, sg(est), 2.0)
+            take = key < key_best
+            key_best = jnp.where(take, key, key_best)
+            j_star = jnp.where(take, j, j_star).astype(jnp.int32)
+            a_star = jnp.where(take, a, a_star)
+            b_star = jnp.where(take, b, b_star)
+            ga_star = jnp.where(take, ga, ga_star)
+            gb_star = jnp.where(take, gb, gb_star)
+            at_start_star = jnp.where(take, at_start, at_start_star)
+            any_flag = any_flag | flag
+            key_best, j_star, a_star, b_star, ga_star, gb_star, at_start_star, any_flag = (
+                _materialize((key_best, j_star, a_star, b_star, ga_star, gb_star,
+                              at_start_star, any_flag)))
+
+        def g_dg(th):
+            g, dg = jax.jvp(g_all, (th,), (one,))
+            return _select(j_star, [g[k] for k in range(n_ev)]), _select(
+                j_star, [dg[k] for k in range(n_ev)])
+
+        at_start = at_start_star
+        th, width = _locate(g_dg, sg(a_star), ga_star, sg(b_star), gb_star,
+                            _NEWTON_EVENT_ITERATIONS)
+        g_fin = g_all(th)
+        _, dg_fin = jax.jvp(g_all, (sg(th),), (one,))
+        g_fin, dg_fin = _materialize((g_fin, dg_fin))
+        gt = _select(j_star, [g_fin[k] for k in range(n_ev)])
+        dgt = _select(j_star, [dg_fin[k] for k in range(n_ev)])
+        converged = (jnp.abs(sg(gt)) <= _EVENT_TOL) | (width * jnp.abs(h) <= 1e-14 * (
             jnp.abs(s.t) + period))
         # The located time's tangent is the implicit-function one, -dg/g' (primal unchanged).
-        gt_sg = lax.stop_gradient(gt)
-        th = th - (gt - gt_sg) / lax.stop_gradient(jnp.where(dgt == 0, 1.0, dgt))
+        th = th - (gt - sg(gt)) / sg(jnp.where(dgt == 0, 1.0, dgt))
         th = jnp.where(at_start, 0.0, th)
         converged = converged | at_start
-        th_sel = jnp.where(flag, lax.stop_gradient(th), 2.0)
-        j_star = jnp.argmin(th_sel).astype(jnp.int32)
-        event = jnp.any(flag)
-        theta_e = th[j_star]
-        event_ok = converged[j_star]
+        # Another condition already below zero at the located time crossed first (two
+        # switches in one step): not located here; the step is shortened instead (below).
+        others_ok = jnp.ones((), bool)
+        for k in range(n_ev):
+            others_ok = others_ok & ((k == j_star) | (sg(g_fin[k]) >= 0) | (g0[k] <= 0))
+        event, theta_e, event_ok = any_flag, th, converged
+        # A location that did not converge is retried on a step half as long (the dense
+        # output is then closer to linear); only on a vanishing step is it a failure.
+        retry = any_flag & ~converged & (jnp.abs(h) > 1e-9 * period)
+        shorten = (any_flag & ~others_ok) | retry
+        theta_e = jnp.where(retry, 1.0, theta_e)
+        event_ok = converged | retry
+    else:
+        shorten = jnp.zeros((), bool)
 
+    # Materialise the step's decisions once: each output field of the lane is its own fusion,
+    # and XLA would otherwise recompute the whole decision chain in every one of them
+    # (measured: ~15 copies, 1.7 us per lane-iteration instead of ~0.2).
+    accept, event, shorten, theta_e, j_star, event_ok, factor, clip, h, t_end = (
+        _materialize((accept, event, shorten, theta_e, j_star, event_ok, factor,
+                                  clip, h, t_end)))
+    # A step whose located switch is preceded by another condition's is redone shorter.
+    accept = accept & ~shorten
+    event = event & ~shorten
     landed = accept & clip & ~event
     switch_pending = accept & pending & ~event
-    # New time and state.
     if meth.redo_events:
         t_acc = jnp.where(clip, t_end, s.t + h)
         y_acc = y1
         move = accept & ~event
     else:
-        t_ev = s.t + theta_e * h
-        y_ev = y_at(theta_e)
-        t_acc = jnp.where(event, t_ev, jnp.where(clip, t_end, s.t + h))
-        y_acc = jnp.where(event, y_ev, y1)
+        t_acc = jnp.where(event, s.t + theta_e * h, jnp.where(clip, t_end, s.t + h))
+        y_acc = jnp.where(event, y_at(theta_e), y1)
         move = accept
     t_new = jnp.where(move, t_acc, s.t)
     y_new = jnp.where(move, y_acc, s.y)
-    # Contact mode.
     mode = s.mode
     if n_ev > 0:
-        mask_e = jnp.arange(n_ev) == j_star
-        mask_p = jnp.arange(n_ev) == s.pending
-        switched_e = model.next_mode(mode, mask_e)
-        switched_p = model.next_mode(mode, mask_p)
         if meth.redo_events:
-            mode = jnp.where(switch_pending, switched_p, mode)
+            mask_p = jnp.stack([s.pending == k for k in range(n_ev)])
+            mode = jnp.where(switch_pending, model.next_mode(mode, mask_p), mode)
         else:
-            mode = jnp.where(accept & event, switched_e, mode)
+            mask_e = jnp.stack([j_star == k for k in range(n_ev)])
+            mode = jnp.where(accept & event, model.next_mode(mode, mask_e), mode)
     # Breakpoints, periods, sections.
     piece_n = s.piece + 1
     wrap = piece_n >= n_pieces
     m_n = jnp.where(wrap, s.m + 1, s.m)
     piece_n = jnp.where(wrap, 0, piece_n).astype(jnp.int32)
-    entered = model.enter_piece(t_new, y_new, mode, piece_n, m_n.astype(dtype) * period)
-    mode = jnp.where(landed, entered, mode).astype(s.mode.dtype)
+    if n_ev > 0:
+        entered = model.enter_piece(t_new, y_new, mode, piece_n, m_n.astype(dtype) * period)
+        mode = jnp.where(landed, entered, mode)
+    mode = mode.astype(s.mode.dtype)
     piece_new = jnp.where(landed, piece_n, s.piece)
     m_new = jnp.where(landed, m_n, s.m)
     on_section = landed & wrap & (m_n % cfg.every == 0)
-    rec = m_n // cfg.every - cfg.n_transient
+    rec = m_n // cfg.every - n_transient
     record = on_section & (rec >= 0) & (rec < cfg.n_record)
     finished = record & (rec == cfg.n_record - 1)
-    # Step sizes.
-    h_plain = factor * lax.stop_gradient(h)
-    h_plain = jnp.where(landed, jnp.maximum(h_plain, lax.stop_gradient(h_free)), h_plain)
+    # Step sizes (proposals carry no tangent; a re-step onto a located switch does).
+    h_plain = factor * sg(h)
+    h_plain = jnp.where(landed, jnp.maximum(h_plain, sg(h_free)), h_plain)
+    h_plain = jnp.where(shorten, 0.5 * sg(theta_e * h), h_plain)
     if meth.redo_events:
         redo = accept & event
         h_next = jnp.where(redo, theta_e * h, jnp.where(switch_pending, s.h_save, h_plain))
         h_save = jnp.where(redo, h_plain, s.h_save)
         pending_new = jnp.where(redo, j_star, -1).astype(jnp.int32)
+        n_acc = s.n_acc + (accept & ~redo).astype(jnp.int32)
+        n_rej = s.n_rej + (~accept | redo).astype(jnp.int32)
+        n_evt = s.n_ev + switch_pending.astype(jnp.int32)
     else:
         h_next = h_plain
         h_save = s.h_save
         pending_new = jnp.full_like(s.pending, -1)
-    # Status.
+        n_acc = s.n_acc + accept.astype(jnp.int32)
+        n_rej = s.n_rej + (~accept).astype(jnp.int32)
+        n_evt = s.n_ev + (accept & event).astype(jnp.int32)
     status = s.status
     status = jnp.where(accept & event & ~event_ok, Status.SOLVER_FAILED, status)
-    status = jnp.where((status == Status.SUCCESS) & ~jnp.all(jnp.isfinite(y_new)),
+    status = jnp.where((status == Status.SUCCESS) & ~_method.all_finite(y_new),
                        Status.NONFINITE, status)
-    n_acc = s.n_acc + (accept & ~(meth.redo_events & event)).astype(jnp.int32)
-    n_rej = s.n_rej + (~accept | (meth.redo_events & event)).astype(jnp.int32)
-    n_evt = s.n_ev + ((event & accept & (not meth.redo_events)) | switch_pending & (
-        meth.redo_events)).astype(jnp.int32)
-    status = jnp.where((status == Status.SUCCESS) & ~finished & (n_acc + n_rej >= cfg.max_steps),
+    status = jnp.where((status == Status.SUCCESS) & ~finished & (n_acc + n_rej >= max_steps),
                        Status.MAX_STEPS, status)
     done = finished | (status != Status.SUCCESS)
     new = _Lanes(s.member, t_new, y_new, m_new.astype(jnp.int32), piece_new.astype(jnp.int32),
                  mode, h_next, h_save, pending_new, status.astype(jnp.int32), n_acc, n_rej,
                  n_evt, done)
-    # Inactive lanes keep their state.
-    new = jax.tree_util.tree_map(lambda a_, b_: jnp.where(
-        jnp.reshape(s.done, (1,) * 0) if a_.ndim == 0 else jnp.reshape(
-            s.done, (1,) * (a_.ndim)), a_, b_), s, new)
+    # Lanes that are done keep their state.
+    new = jax.tree_util.tree_map(lambda old, nw: jnp.where(s.done, old, nw), s, new)
     rec_idx = jnp.where(record & ~s.done, rec, cfg.n_record).astype(jnp.int32)
     return new, rec_idx, y_new
 
@@ -359,7 +468,7 @@ def _where_lanes(mask, a, b):
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _run(cfg: _Config, model_static, batched_leaves, y0):
+def _run(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_steps):
     n_batch, n_state = y0.shape
     n_lanes = cfg.lanes
     dtype = y0.dtype
@@ -386,7 +495,8 @@ def _run(cfg: _Config, model_static, batched_leaves, y0):
                 rej.at[idx].set(lanes.n_rej, mode="drop"),
                 ev.at[idx].set(lanes.n_ev, mode="drop"))
 
-    step = jax.vmap(functools.partial(_lane_step, cfg, model_static))
+    step = jax.vmap(functools.partial(_lane_step, cfg, model_static, n_transient,
+                                        max_steps))
 
     def inner_cond(carry):
         lanes, _, pts, ptr = carry
@@ -417,11 +527,11 @@ def _run(cfg: _Config, model_static, batched_leaves, y0):
         fresh = jax.vmap(functools.partial(_lane_init, cfg, model_static))(
             lane_leaves, member, y0[jnp.minimum(member, n_batch - 1)])
         lanes = _where_lanes(refill, fresh, lanes)
-        if cfg.n_transient == 0:
-            idx = jnp.where(refill, member, n_batch)
-            pts = pts.at[idx, 0].set(lanes.y, mode="drop")
-            if R == 1:
-                lanes = eqx.tree_at(lambda q: q.done, lanes, lanes.done | refill)
+        # With no transient the first point is the initial state.
+        idx = jnp.where(refill & (n_transient == 0), member, n_batch)
+        pts = pts.at[idx, 0].set(lanes.y, mode="drop")
+        if R == 1:
+            lanes = eqx.tree_at(lambda q: q.done, lanes, lanes.done | (refill & (n_transient == 0)))
         lanes, lane_leaves, pts, ptr = lax.while_loop(
             inner_cond, inner_body, (lanes, lane_leaves, pts, ptr))
         return lanes, lane_leaves, pts, ptr, out
@@ -492,9 +602,11 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
                 f"models field {jax.tree_util.keystr(path)} has shape {leaf.shape}; allowed: a "
                 f"leading batch axis of length {n_batch} (y0's batch); use batch_models"
             )
-    cfg = _Config(method, float(rtol), float(atol), int(max_steps), int(n_transient),
-                  int(n_record), int(every), int(lanes), bool(fast_trig))
-    return _run(cfg, static, leaves, y0)
+    cfg = _Config(method, float(rtol), float(atol), int(n_record), int(every), int(lanes),
+                  bool(fast_trig))
+    # n_transient and max_steps are traced: changing them does not recompile.
+    return _run(cfg, static, leaves, y0, jnp.asarray(n_transient, jnp.int32),
+                jnp.asarray(max_steps, jnp.int32))
 
 
 def batch_models(model, params: dict, n: int | None = None):

@@ -121,6 +121,22 @@ def _solve_small(A, r):
     return jnp.stack(x)
 
 
+def max_over(x):
+    """The maximum over a small static vector, unrolled (no reduction: keeps XLA's fusions)."""
+    acc = x[0]
+    for i in range(1, x.shape[0]):
+        acc = jnp.maximum(acc, x[i])
+    return acc
+
+
+def all_finite(x):
+    """`jnp.all(jnp.isfinite(x))` for a small static vector, unrolled."""
+    acc = jnp.isfinite(x[0])
+    for i in range(1, x.shape[0]):
+        acc = acc & jnp.isfinite(x[i])
+    return acc
+
+
 def _comb(coeffs, fs):
     """sum_j coeffs[j] * fs[j] over the nonzero coefficients (static), or None."""
     acc = None
@@ -135,7 +151,8 @@ def _comb(coeffs, fs):
 def rk_step(method: Method, f, t, y0, h, f0, scale_fn):
     """One step of `method` for `y' = f(t, y)` from `(t, y0)` with step `h` and `f0 = f(t, y0)`.
 
-    Returns `(y1, y_error, stages, ok)`: the stage derivatives `(s, n)` and, for implicit
+    Returns `(y1, y_error, stages, ok)`: the stage derivatives (a list of `s` arrays; not
+    stacked, which under vmap costs transposes) and, for implicit
     methods, whether every stage's Newton iteration converged.
     """
     fs = [f0]
@@ -162,11 +179,11 @@ def rk_step(method: Method, f, t, y0, h, f0, scale_fn):
             dz = _solve_small(eye - (h * gamma) * jac, residual)
             z = z - dz
         # Converged when the last Newton correction is small against the tolerance scale.
-        ok = ok & (jnp.max(jnp.abs(dz) / scale_fn(z)) < 1e-3) & jnp.all(jnp.isfinite(z))
+        ok = ok & (max_over(jnp.abs(dz) / scale_fn(z)) < 1e-3) & all_finite(z)
         fs.append(f(ti, z))
     y1 = y0 + h * _comb(method.b, fs)
     err = h * _comb(method.b_error, fs)
-    return y1, err, jnp.stack(fs), ok
+    return y1, err, fs, ok
 
 
 def _jacobian(f, t, y):
@@ -175,7 +192,8 @@ def _jacobian(f, t, y):
     return jax.jacfwd(lambda yy: f(t, yy))(y)
 
 
-# Tsit5's interpolation weights b_i(theta) (diffrax/_solver/tsit5.py, `_Tsit5Interpolation`).
+# Tsit5's interpolation weights b_i(theta) (diffrax/_solver/tsit5.py, `_Tsit5Interpolation`),
+# expanded once into monomials: b_i(theta) = sum_p W[i, p] theta^(p+1), p = 0..3.
 def _tsit5_weights(th):
     b1 = (-1.0530884977290216 * th * (th - 1.3299890189751412)
           * (th**2 - 1.4364028541716351 * th + 0.7139816917074209))
@@ -188,16 +206,37 @@ def _tsit5_weights(th):
     return (b1, b2, b3, b4, b5, b6, b7)
 
 
-def dense(method: Method, y0, y1, h, fs, f1, th):
-    """The step's dense output at the fraction `th` in [0, 1] (`f1 = f(t + h, y1)`)."""
+def _monomials():
+    # Expand the factored weights exactly (products of numpy polynomials).
+    P = np.polynomial.Polynomial
+    th = P([0.0, 1.0])
+    polys = _tsit5_weights(th)
+    w = np.zeros((7, 4))
+    for i, poly in enumerate(polys):
+        c = np.zeros(5)
+        c[: len(poly.coef)] = poly.coef
+        w[i] = c[1:]
+    return w  # (7, 4): b_i(theta) = sum_p w[i, p] theta^(p + 1)
+
+
+_TSIT5_W = _monomials()
+
+
+def dense_coeffs(method: Method, y0, y1, h, fs, f1):
+    """Coefficients `[C_1, ..., C_d]` of the step's dense output
+    `y(theta) = y0 + sum_p C_p theta^p` (computed once per step, evaluated by Horner)."""
     if method.dense == "tsit5":
-        w = _tsit5_weights(th)
-        acc = w[0] * fs[0]
-        for wi, fi in zip(w[1:], fs[1:]):
-            acc = acc + wi * fi
-        return y0 + h * acc
+        return [h * _comb(tuple(_TSIT5_W[:, p]), fs) for p in range(4)]
     k0 = h * fs[0]
     k1 = h * f1
     a = k0 + k1 + 2 * y0 - 2 * y1
     b = -2 * k0 - k1 - 3 * y0 + 3 * y1
-    return ((a * th + b) * th + k0) * th + y0
+    return [k0, b, a]
+
+
+def dense_eval(y0, coeffs, th):
+    """`y0 + sum_p C_p th^p` by Horner."""
+    acc = coeffs[-1]
+    for c in coeffs[-2::-1]:
+        acc = c + th * acc
+    return y0 + th * acc

@@ -34,7 +34,8 @@ _C = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.480158728947672
 def _reduce(x):
     k = jnp.round(x * _TWO_OVER_PI)
     r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
-    quadrant = jnp.mod(k, 4.0)
+    # k mod 4 without `rem` (a libm call on CPU): exact for these integer-valued floats.
+    quadrant = k - 4.0 * jnp.floor(k * 0.25)
     return r, quadrant
 
 
