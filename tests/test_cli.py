@@ -126,7 +126,10 @@ def test_orbit_and_continue_commands(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     bifs = json.loads((tmp_path / "c" / "bifurcations.json").read_text())["bifurcations"]
     assert [b["kind"] for b in bifs] == ["period_doubling"]
-    assert abs(bifs[0]["value"] - 0.16741) < 1e-4
+    # 0.1674147 is where the scipy reference's FD monodromy has det(M + I) = 0 (its root, found
+    # by tests/test_continuation.py::test_period_doubling_located from the reference's own
+    # orbit, agrees with the package to ~1e-9): a reference value, not the package's output.
+    assert abs(bifs[0]["value"] - 0.1674147) < 1e-4
     assert (tmp_path / "c" / "branch.png").exists()
 
 
