@@ -22,10 +22,29 @@ with the tip relief ``r(xi) = (xi_e - xi)^2`` on ``xi < xi_e = (eps - 1)/eps``, 
 ``[xi_e, xi_x)``, ``(xi - xi_x)^2`` on ``xi >= xi_x = 1/eps``; the pair stiffness ``c_j`` is
 ``c_double`` in the two double-contact zones and ``c_single`` in the single-contact zone.
 
-Integration: scipy ``solve_ivp`` (DOP853, rtol = atol = 1e-12 by default) restarted at every
+Where each convention comes from (so that a change of the package's code cannot leak in here):
+
+* ``/work/shared/MODELS.md`` section 3: one one-sided spring per pair in mesh for ``eps T``, the
+  force law ``c max(0, x - e) - c max(0, -x - eta - e^b)``, the pair stiffness giving 1 in double
+  and 0.6 in single contact, the Sato fixed point at ``a = b = 0``;
+* the paper's Eq. (3.2): the brackets ``y + y_p - ...``, so ``e = -y_p + ...`` (a positive error
+  touches earlier on the drive flank), and the entry parabola ``a [(eps - 1) t_z - v C1]^2``,
+  zero at the end of the double-contact zone, which in ``xi`` units is ``a (xi_e - xi)^2``;
+* ``docs/models.md`` section 2.1-2.2 (the project's reading of the garbled (3.2)): the units of
+  ``xi`` (the path of contact, ``eps t_z``), the exit parabola mirrored about ``xi_x``, tooth ``n
+  mod z`` entering at ``nT``, and the back flank: the opposite pitch shift (a rigid shift of the
+  pair's dead zone) and the same profile terms (neither MODELS.md nor the paper says).
+
+Integration: scipy ``solve_ivp`` (DOP853, rtol = atol = 1e-13 by default) restarted at every
 output time, at every tooth entry (``n T``), at every end of double contact (``n T + (eps-1)T``),
 and at every contact switch, located by terminal events (one per pair and reachable neighbour
-state, with the crossing direction).
+state, with the crossing direction), with a check for crossings the step-end sign test misses
+(grazing, see :func:`muller_reference`). ``eta = inf`` (no back flank) is allowed.
+
+Accuracy: on a chaotic set the tolerance limits the result: on the Fig. 8 set with ``eps = 1.6``
+and five pitch errors drawn in ``+-2``, over 25 periods, rtol = atol = 1e-12 and 1e-13 differ by
+1e-7, 1e-13 and 1e-14 by 1e-9 (measured), hence the default 1e-13 (1.3 times the cost of 1e-12;
+the package's Tsit5 at 1e-11 is within 5e-9 of it there, against 1e-7 of the 1e-12 reference).
 """
 
 from __future__ import annotations
@@ -142,7 +161,7 @@ def _bisect_first(f, a: float, b: float) -> float:
     return brentq(f, s[j - 1], s[j], xtol=1e-15, rtol=4 * np.finfo(float).eps)
 
 
-def muller_reference(p: MullerParams, y0, ts, t0=0.0, rtol=1e-12, atol=1e-12, max_restarts=None,
+def muller_reference(p: MullerParams, y0, ts, t0=0.0, rtol=1e-13, atol=1e-13, max_restarts=None,
                      grazing=True, return_events=False):
     """States of the Müller model at the times ``ts`` (increasing, ``>= t0``), from ``y0``.
 

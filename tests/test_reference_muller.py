@@ -9,11 +9,13 @@ to fail on a 1 % change of one parameter on one side. Nothing here imports gearj
 Conditioning: the Sato-equivalence cases below are chosen non-chaotic: a 1e-9 change of the
 initial state grows at most 1.0 .. 3.5-fold over their 30 periods (measured with the closed form,
 and asserted by ``_growth`` so that the tolerance's premise is checked, not assumed). The
-references' local errors are ~1e-12 per solve (DOP853 at rtol = atol = 1e-12; the closed form is
-exact to rounding), so with that growth the trajectories should agree to ~1e-11; measured:
-Müller vs Sato solve_ivp <= 8e-12, Müller vs closed form <= 3.4e-11 (the closed form differs from
-both integrations by their shared DOP853 error). The tolerance 1e-9 leaves a factor 30 over that
-and is still 1e5 times below what a 1 % change of a parameter does (``test_comparison_can_fail``).
+references' local errors are ~1e-12 per solve or less (DOP853 at rtol = atol = 1e-12 for
+``sato_reference``, 1e-13 for ``muller_reference``; the closed form is exact to rounding), so with
+that growth the trajectories should agree to ~1e-11. Measured: Müller vs closed form <= 3e-12,
+Müller vs Sato solve_ivp <= 3.1e-11 (the Sato integration's own error: it is as far from the
+closed form), switch times <= 3e-12. The tolerance 1e-9 leaves a factor 30 over that and is
+still 2e4 times below what a 1 % change of one parameter does (``test_comparison_can_fail``:
+2e-2 .. 8e-2).
 """
 
 import math
@@ -224,7 +226,8 @@ def test_static_deflection_is_reached(B0, eta):
                                     "pitch_sign"])
 def test_comparison_can_fail(change):
     """A 1 % change of one parameter on the Müller side (or the opposite pitch-error sign) is seen
-    by the comparisons above, by far more than their tolerance (measured: 1e-3 .. 1e-1)."""
+    by the comparisons above, by far more than their tolerance (measured over 10 periods: 5e-2
+    c_single, 3.3e-2 c_double, 7.7e-2 contact ratio, 2.2e-2 zeta, 1.2 the pitch-error sign)."""
     ts, t0, y0, sato_kw, muller_kw = _setup(CASES["both-flanks"], periods=10)
     kw = dict(muller_kw, pair_stiffness=(0.5, 0.6))
     y_p = 0.0
@@ -267,8 +270,8 @@ def test_grazing_touch_is_found(flank):
     contact force, ~1e-8 for 2.8e-4, moves the second root by < 1e-12; tooth -1, the other pair
     in mesh, stays 0.4 - b/eps = 0.2 away.) DOP853's steps on the quadratic are ~1 long: without
     the extremum check (grazing=False) the touch is missed; with it both switches are found.
-    Measured: switch times within 1.5e-11 of the roots (their conditioning: the gap's slope
-    there is 1.4e-4, so a 2e-15 error of the gap is 1.4e-11 in time).
+    Measured: switch times within 2.2e-11 of the roots (their conditioning: the gap's slope
+    there is 1.4e-4, so a 3e-15 error of the gap, x ~ 2 to 18, is 2e-11 in time).
     """
     nu, eps, a, b, eta, depth, t_top = 0.5, 1.5, 1.0, 0.3, 20.0, 1e-8, 2.0
     L = eps * 2 * math.pi / nu  # time in mesh
