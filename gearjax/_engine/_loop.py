@@ -518,10 +518,10 @@ def _run(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_steps)
         lanes, lane_leaves, pts, ptr, out = carry
         out = write_out(lanes, out)
         free = lanes.done
-        cand = ptr + jnp.cumsum(free.astype(jnp.int32)) - 1
+        cand = ptr + jnp.cumsum(free.astype(jnp.int32), dtype=jnp.int32) - 1
         refill = free & (cand < n_batch)
         member = jnp.where(refill, cand, lanes.member).astype(jnp.int32)
-        ptr = (ptr + jnp.sum(refill.astype(jnp.int32))).astype(jnp.int32)
+        ptr = ptr + jnp.sum(refill.astype(jnp.int32), dtype=jnp.int32)
         new_leaves = gather(member)
         lane_leaves = _where_lanes(refill, new_leaves, lane_leaves)
         fresh = jax.vmap(functools.partial(_lane_init, cfg, model_static))(
@@ -564,7 +564,7 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     - `rtol`, `atol`: tolerances of the step-size controller (max norm).
     - `max_steps`: step budget per member (accepted + rejected); default
       `4096 * every * (n_transient + n_record) + 4096`.
-    - `lanes`: members integrated at once (~64 was best on a 2-core CPU).
+    - `lanes`: members integrated at once (~64 was best on a 2-core CPU; at least 2 are used).
     - `fast_trig`: evaluate the model's float64 `cos`/`sin` by the vectorisable polynomials.
     - `newton_iterations`: Newton iterations per implicit stage (ESDIRK solvers).
 
@@ -602,8 +602,11 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
                 f"models field {jax.tree_util.keystr(path)} has shape {leaf.shape}; allowed: a "
                 f"leading batch axis of length {n_batch} (y0's batch); use batch_models"
             )
-    cfg = _Config(method, float(rtol), float(atol), int(n_record), int(every), int(lanes),
-                  bool(fast_trig))
+    # At least two lanes: with one, XLA simplifies the size-1 lane axis away and compiles a
+    # different (scalar) program whose rounding differs in the last bits (measured: 5e-14 on
+    # one member); from two lanes up every lane count gives bit-identical members.
+    cfg = _Config(method, float(rtol), float(atol), int(n_record), int(every),
+                  max(int(lanes), 2), bool(fast_trig))
     # n_transient and max_steps are traced: changing them does not recompile.
     return _run(cfg, static, leaves, y0, jnp.asarray(n_transient, jnp.int32),
                 jnp.asarray(max_steps, jnp.int32))
