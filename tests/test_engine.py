@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from paper_params import MULLER_SETS, muller_ref
 from reference import breakpoints, sato_reference
 from scipy.integrate import solve_ivp
 
@@ -235,6 +236,21 @@ def test_reference_engine_detects_the_grazing_contact():
     pc = gj.poincare(gj.SatoModel(nu=nu, **LIT), y0, 1, 2, solver=diffrax.Tsit5(), rtol=1e-9,
                      atol=1e-9)
     assert int(pc.stats.num_events) == len(events.t)
+
+
+def test_muller_model_with_pitch_errors_matches_its_reference():
+    # The engine uses the model interface generically: per-pair contact modes (an int array),
+    # enter_piece at every breakpoint, four conditions. Literal Fig. 8 set plus pitch errors.
+    d = dict(MULLER_SETS["fig8"], pitch_errors=(0.3, -0.2, 0.1))
+    nus = np.array([1.5, 1.65])
+    models = batch_models(gj.MullerModel(**d), {"nu": nus})
+    n_tr, n_rec = 2, 3
+    sec = run_sections(models, np.zeros((2, 2)), n_tr, n_rec, rtol=TOL, atol=TOL, lanes=2)
+    assert np.all(np.asarray(sec.status) == 0) and np.all(np.asarray(sec.num_events) > 0)
+    for i, nu in enumerate(nus):
+        ref, _ = muller_ref(dict(d, nu=nu), (0.0, 0.0),
+                            2 * np.pi / nu * np.arange(n_tr, n_tr + n_rec))
+        assert np.max(np.abs(np.asarray(sec.ys[i]) - ref)) < 1e-8
 
 
 def test_failed_members_are_flagged_with_nan():

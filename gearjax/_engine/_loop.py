@@ -467,8 +467,7 @@ def _where_lanes(mask, a, b):
     return jax.tree_util.tree_map(sel, a, b)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _run(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_steps):
+def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_steps):
     n_batch, n_state = y0.shape
     n_lanes = cfg.lanes
     dtype = y0.dtype
@@ -543,14 +542,36 @@ def _run(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_steps)
     return Sections(pts, status, acc, rej, ev)
 
 
+_run = jax.jit(_run_core, static_argnums=(0, 1))
+
+
+@functools.lru_cache(maxsize=16)
+def _sharded_runner(cfg, model_static, devices):
+    """`_run_core` on every device of `devices` (one engine per device), compiled once."""
+    from jax.sharding import PartitionSpec as P
+
+    mesh = jax.make_mesh((len(devices),), ("b",), axis_types=(jax.sharding.AxisType.Auto,),
+                         devices=devices)
+
+    @jax.jit
+    def run(leaves, y0, n_transient, max_steps):
+        def local(lv, y):
+            return _run_core(cfg, model_static, lv, y, n_transient, max_steps)
+
+        return jax.shard_map(local, mesh=mesh, in_specs=(P("b"), P("b")), out_specs=P("b"),
+                             check_vma=False)(leaves, y0)
+
+    return run
+
+
 def _default_max_steps(n_transient, n_record, every):
     return 4096 * every * (n_transient + n_record) + 4096
 
 
 def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1, solver=None,
                  rtol: float = 1e-9, atol: float = 1e-9, max_steps: int | None = None,
-                 lanes: int = 64, fast_trig: bool = True,
-                 newton_iterations: int = 2) -> Sections:
+                 lanes: int = 64, fast_trig: bool = True, newton_iterations: int = 2,
+                 devices=None) -> Sections:
     r"""Stroboscopic Poincaré sections of a batch of models by the lean lane engine.
 
     **Arguments:**
@@ -567,6 +588,9 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     - `lanes`: members integrated at once (~64 was best on a 2-core CPU; at least 2 are used).
     - `fast_trig`: evaluate the model's float64 `cos`/`sin` by the vectorisable polynomials.
     - `newton_iterations`: Newton iterations per implicit stage (ESDIRK solvers).
+    - `devices`: devices to run on, one engine (with `lanes` lanes) per device, members
+      interleaved across them; default: the default device only. (On CPU, several host
+      devices need `--xla_force_host_platform_device_count` before JAX starts.)
 
     **Returns:** `Sections` with `ys` `(batch, n_record, n)` (NaN for failed members),
     `status` (`gearjax.Status`), and the counters `num_accepted_steps`, `num_rejected_steps`
@@ -608,8 +632,21 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     cfg = _Config(method, float(rtol), float(atol), int(n_record), int(every),
                   max(int(lanes), 2), bool(fast_trig))
     # n_transient and max_steps are traced: changing them does not recompile.
-    return _run(cfg, static, leaves, y0, jnp.asarray(n_transient, jnp.int32),
-                jnp.asarray(max_steps, jnp.int32))
+    n_tr = jnp.asarray(n_transient, jnp.int32)
+    budget = jnp.asarray(max_steps, jnp.int32)
+    devices = tuple(devices) if devices is not None else (None,)
+    if len(devices) == 1:
+        return _run(cfg, static, leaves, y0, n_tr, budget)
+    # Members interleaved across devices (member i on device i mod D), so that slow regions of
+    # a sorted parameter are spread evenly; padded with copies of the last member.
+    n_dev = len(devices)
+    padded = -(-n_batch // n_dev) * n_dev
+    order = np.concatenate([np.arange(d, padded, n_dev) for d in range(n_dev)])
+    take = np.minimum(order, n_batch - 1)
+    run = _sharded_runner(cfg, static, devices)
+    out = run(jax.tree_util.tree_map(lambda a: a[take], leaves), y0[take], n_tr, budget)
+    inverse = np.argsort(order)[:n_batch]
+    return jax.tree_util.tree_map(lambda a: a[inverse], out)
 
 
 def batch_models(model, params: dict, n: int | None = None):
