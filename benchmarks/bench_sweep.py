@@ -152,6 +152,25 @@ def main(argv=None):
           f"{args.transient}+{args.record} periods, tol {args.tol:g}", flush=True)
     best = timed_sweep("gearjax best (Tsit5, one chunk, sharded)", solver=diffrax.Tsit5(),
                        chunk_size=len(nus))
+    # The issue-13 engine (private, gearjax._engine; not yet behind gj.sweep): Tsit5, one engine
+    # per device, 64 lanes each (benchmarks/bench_engine.py compares it with a numba limit).
+    from gearjax._engine import batch_models, run_sections
+
+    def engine(n_transient):
+        return run_sections(batch_models(model, {"nu": nus}), np.zeros((len(nus), 2)),
+                            n_transient, args.record, rtol=args.tol, atol=args.tol,
+                            devices=jax.devices())
+
+    t = time.perf_counter()
+    engine(1).ys.block_until_ready()
+    warm_s = time.perf_counter() - t
+    t = time.perf_counter()
+    sec = engine(args.transient)
+    sec.ys.block_until_ready()
+    rows["engine (gearjax._engine, Tsit5, lanes)"] = dict(seconds=time.perf_counter() - t,
+                                                          compile=warm_s)
+    print(f"  engine: {rows['engine (gearjax._engine, Tsit5, lanes)']['seconds']:.1f} s, "
+          f"steps/member mean {float(sec.num_steps.mean()):.0f}", flush=True)
     if not args.skip_default:
         if args.default_subset and args.default_subset < args.n:
             idx = np.linspace(0, args.n - 1, args.default_subset).astype(int)

@@ -2,6 +2,11 @@
 diffrax reference engine (`gj.poincare`), bit-identical across lanes and batch neighbours,
 forward-mode derivatives against finite differences, grazing contacts, failures."""
 
+import os
+import subprocess
+import sys
+import textwrap
+
 import diffrax
 import equinox as eqx
 import jax
@@ -161,6 +166,32 @@ def test_member_results_are_bit_identical_across_lanes_and_neighbours():
     order = np.array([4, 1, 0])
     sub = run_sections(_models(np.append(nus[order], 1.77)), np.zeros((4, 2)), 3, 2, lanes=2)
     np.testing.assert_array_equal(np.asarray(sub.ys[:3]), np.asarray(runs[0].ys[order]))
+
+
+def test_member_results_are_bit_identical_across_device_counts():
+    # Two forced host devices (a fresh process: the device count is fixed when JAX starts).
+    script = textwrap.dedent("""
+        import jax
+        jax.config.update("jax_enable_x64", True)
+        import numpy as np
+        import gearjax as gj
+        from gearjax._engine import batch_models, run_sections
+        assert len(jax.devices()) == 2, jax.devices()
+        nus = np.linspace(0.6, 2.9, 7)
+        models = batch_models(gj.SatoModel(nu=1.5, zeta=0.08, B=3.5, B0=1.0, eta=7.0),
+                              {"nu": nus})
+        a = run_sections(models, np.zeros((7, 2)), 2, 2, lanes=2)
+        b = run_sections(models, np.zeros((7, 2)), 2, 2, lanes=2, devices=jax.devices())
+        same = all(np.array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)))
+                   for f in ("ys", "status", "num_accepted_steps", "num_rejected_steps",
+                             "num_events"))
+        print("SAME", same, np.max(np.abs(np.asarray(a.ys) - np.asarray(b.ys))))
+    """)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "SAME True" in out.stdout, out.stdout
 
 
 def test_jacfwd_through_the_engine_matches_reference_finite_differences():
