@@ -635,17 +635,27 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     n_tr = jnp.asarray(n_transient, jnp.int32)
     budget = jnp.asarray(max_steps, jnp.int32)
     devices = tuple(devices) if devices is not None else (None,)
-    if len(devices) == 1:
-        return _run(cfg, static, leaves, y0, n_tr, budget)
-    # Members interleaved across devices (member i on device i mod D), so that slow regions of
-    # a sorted parameter are spread evenly; padded with copies of the last member.
     n_dev = len(devices)
+    # The queue runs longest-expected first (the longest simulated time, n periods of T), so
+    # that the last members to finish are short ones and the lanes stay busy; members are then
+    # interleaved across devices (queue position q on device q mod D), padded with copies of
+    # the last. The order changes no member's result (each lane is independent).
+    period = models.period
+    if isinstance(period, jax.core.Tracer):
+        queue = np.arange(n_batch)
+    else:
+        queue = np.argsort(-np.asarray(period, float).reshape(n_batch), kind="stable")
     padded = -(-n_batch // n_dev) * n_dev
-    order = np.concatenate([np.arange(d, padded, n_dev) for d in range(n_dev)])
-    take = np.minimum(order, n_batch - 1)
-    run = _sharded_runner(cfg, static, devices)
-    out = run(jax.tree_util.tree_map(lambda a: a[take], leaves), y0[take], n_tr, budget)
-    inverse = np.argsort(order)[:n_batch]
+    slots = np.concatenate([np.arange(d, padded, n_dev) for d in range(n_dev)])
+    take = queue[np.minimum(slots, n_batch - 1)]
+    valid = slots < n_batch
+    inverse = np.empty(n_batch, int)
+    inverse[take[valid]] = np.nonzero(valid)[0]
+    leaves_q = jax.tree_util.tree_map(lambda a: a[take], leaves)
+    if n_dev == 1:
+        out = _run(cfg, static, leaves_q, y0[take], n_tr, budget)
+    else:
+        out = _sharded_runner(cfg, static, devices)(leaves_q, y0[take], n_tr, budget)
     return jax.tree_util.tree_map(lambda a: a[inverse], out)
 
 
