@@ -45,6 +45,10 @@ _GRAZE_ITERATIONS = 1
 _EVENT_TOL = 1e-9
 
 _FACTOR_MIN, _FACTOR_MAX, _SAFETY = 0.2, 10.0, 0.9
+# Section points are kept in this many slots per lane and written to the output by the outer
+# loop when a lane's slots are full: a scatter inside the step loop cost ~200 ns per
+# lane-iteration (XLA on CPU expands it into a loop over the lanes), 40% of the step.
+_BUF_SLOTS = 8
 
 
 class Sections(eqx.Module):
@@ -80,6 +84,10 @@ class _Lanes(eqx.Module):
     n_rej: Int[Array, " lanes"]
     n_ev: Int[Array, " lanes"]
     done: Array
+    # Section points not yet written out: a few slots per lane, flushed by the outer loop.
+    buf: Float[Array, "lanes slots state"]
+    buf_idx: Int[Array, "lanes slots"]
+    n_buf: Int[Array, " lanes"]
 
 
 class _Config(eqx.Module):
@@ -189,7 +197,8 @@ def _locate(g_dg, a0, ga, b0, gb, n_iter):
 
 
 def _lane_step(cfg, model_static, n_transient, max_steps, leaves, s: _Lanes):
-    """One fused step of one lane. Returns the new lane state and `(record index, point)`.
+    """One fused step of one lane; returns the new lane state (a section point reached is put
+    in the lane's next free slot).
 
     Written without reductions or gathers over the small static axes (state components, event
     conditions, pieces): under vmap each of those ends an XLA fusion, and the loop's cost is
@@ -385,6 +394,9 @@ def _lane_step(cfg, model_static, n_transient, max_steps, leaves, s: _Lanes):
         move = accept
     t_new = jnp.where(move, t_acc, s.t)
     y_new = jnp.where(move, y_acc, s.y)
+    # Read by several output fields (state, section slots, status): computed once (measured:
+    # without, ~200 ns more per lane-iteration).
+    t_new, y_new = _materialize((t_new, y_new))
     mode = s.mode
     if n_ev > 0:
         if meth.redo_events:
@@ -434,13 +446,15 @@ def _lane_step(cfg, model_static, n_transient, max_steps, leaves, s: _Lanes):
     status = jnp.where((status == Status.SUCCESS) & ~finished & (n_acc + n_rej >= max_steps),
                        Status.MAX_STEPS, status)
     done = finished | (status != Status.SUCCESS)
+    slot = (jnp.arange(_BUF_SLOTS, dtype=jnp.int32) == s.n_buf) & record
+    buf = jnp.where(slot[:, None], y_new[None, :], s.buf)
+    buf_idx = jnp.where(slot, rec, s.buf_idx).astype(jnp.int32)
+    n_buf = s.n_buf + record.astype(jnp.int32)
     new = _Lanes(s.member, t_new, y_new, m_new.astype(jnp.int32), piece_new.astype(jnp.int32),
                  mode, h_next, h_save, pending_new, status.astype(jnp.int32), n_acc, n_rej,
-                 n_evt, done)
+                 n_evt, done, buf, buf_idx, n_buf)
     # Lanes that are done keep their state.
-    new = jax.tree_util.tree_map(lambda old, nw: jnp.where(s.done, old, nw), s, new)
-    rec_idx = jnp.where(record & ~s.done, rec, cfg.n_record).astype(jnp.int32)
-    return new, rec_idx, y_new
+    return jax.tree_util.tree_map(lambda old, nw: jnp.where(s.done, old, nw), s, new)
 
 
 def _lane_init(cfg, model_static, leaves, member, y0):
@@ -457,7 +471,9 @@ def _lane_init(cfg, model_static, leaves, member, y0):
     h0 = _initial_step(cfg, f, t0, y0)
     z = jnp.zeros((), jnp.int32)
     return _Lanes(member, t0, y0, z, piece0, jnp.asarray(mode0, jnp.int32), h0, h0,
-                  jnp.full((), -1, jnp.int32), z, z, z, z, jnp.zeros((), bool))
+                  jnp.full((), -1, jnp.int32), z, z, z, z, jnp.zeros((), bool),
+                  jnp.zeros((_BUF_SLOTS,) + y0.shape, dtype),
+                  jnp.full((_BUF_SLOTS,), cfg.n_record, jnp.int32), z)
 
 
 def _where_lanes(mask, a, b):
@@ -497,17 +513,22 @@ def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_s
     step = jax.vmap(functools.partial(_lane_step, cfg, model_static, n_transient,
                                         max_steps))
 
+    def flush(lanes, pts):
+        idx = jnp.where(lanes.buf_idx < R, lanes.member[:, None], n_batch)
+        pts = pts.at[idx, lanes.buf_idx].set(lanes.buf, mode="drop")
+        lanes = eqx.tree_at(lambda q: (q.buf_idx, q.n_buf), lanes,
+                            (jnp.full_like(lanes.buf_idx, R), jnp.zeros_like(lanes.n_buf)))
+        return lanes, pts
+
     def inner_cond(carry):
         lanes, _, pts, ptr = carry
         waiting = jnp.any(lanes.done) & (ptr < n_batch)
-        return jnp.any(~lanes.done) & ~waiting
+        full = jnp.any(lanes.n_buf >= _BUF_SLOTS)
+        return jnp.any(~lanes.done) & ~waiting & ~full
 
     def inner_body(carry):
         lanes, lane_leaves, pts, ptr = carry
-        lanes, rec_idx, y_rec = step(lane_leaves, lanes)
-        member = jnp.where(rec_idx < R, lanes.member, n_batch)
-        pts = pts.at[member, rec_idx].set(y_rec, mode="drop")
-        return lanes, lane_leaves, pts, ptr
+        return step(lane_leaves, lanes), lane_leaves, pts, ptr
 
     def outer_cond(carry):
         lanes, _, _, ptr, _ = carry
@@ -515,6 +536,7 @@ def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_s
 
     def outer_body(carry):
         lanes, lane_leaves, pts, ptr, out = carry
+        lanes, pts = flush(lanes, pts)
         out = write_out(lanes, out)
         free = lanes.done
         cand = ptr + jnp.cumsum(free.astype(jnp.int32), dtype=jnp.int32) - 1
@@ -537,6 +559,7 @@ def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_s
 
     carry = (lanes, lane_leaves, pts, jnp.zeros((), jnp.int32), out)
     lanes, lane_leaves, pts, ptr, out = lax.while_loop(outer_cond, outer_body, carry)
+    lanes, pts = flush(lanes, pts)
     status, acc, rej, ev = write_out(lanes, out)
     pts = jnp.where((status == Status.SUCCESS)[:, None, None], pts, jnp.nan)
     return Sections(pts, status, acc, rej, ev)
