@@ -677,9 +677,23 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     leaves_q = jax.tree_util.tree_map(lambda a: a[take], leaves)
     if n_dev == 1:
         out = _run(cfg, static, leaves_q, y0[take], n_tr, budget)
-    else:
+        return jax.tree_util.tree_map(lambda a: a[inverse], out)
+    if isinstance(y0, jax.core.Tracer) or any(
+            isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(leaves)):
+        # Under a transformation (jit, jvp): one sharded program.
         out = _sharded_runner(cfg, static, devices)(leaves_q, y0[take], n_tr, budget)
-    return jax.tree_util.tree_map(lambda a: a[inverse], out)
+        return jax.tree_util.tree_map(lambda a: a[inverse], out)
+    # Concrete inputs: one asynchronous call per device, which run concurrently (measured: a
+    # shard_map over two CPU host devices ran the two engines one after the other).
+    block = padded // n_dev
+    outs = []
+    for d, dev in enumerate(devices):
+        part = slice(d * block, (d + 1) * block)
+        lv = jax.device_put(jax.tree_util.tree_map(lambda a: a[part], leaves_q), dev)
+        outs.append(_run(cfg, static, lv, jax.device_put(y0[take][part], dev),
+                         jax.device_put(n_tr, dev), jax.device_put(budget, dev)))
+    out = jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *outs)
+    return jax.tree_util.tree_map(lambda a: jnp.asarray(a[inverse]), out)
 
 
 def batch_models(model, params: dict, n: int | None = None):
