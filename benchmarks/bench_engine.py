@@ -216,10 +216,17 @@ def main(argv=None):
     ap.add_argument("--subset", type=int, default=8, help="members checked against scipy")
     ap.add_argument("--skip-sweep", action="store_true", help="skip gj.sweep (slow)")
     ap.add_argument("--skip-kvaerno", action="store_true")
+    ap.add_argument("--one-core", action="store_true",
+                    help="one device for the engine and one numba thread: a per-core comparison "
+                         "that a CPU shared with other jobs distorts less")
     args = ap.parse_args(argv)
     n, n_tr, n_rec, tol = args.members, args.transient, args.record, args.tol
     nus = np.linspace(0.5, 3.0, n)
-    devices = jax.devices()
+    devices = jax.devices()[:1] if args.one_core else jax.devices()
+    if args.one_core:
+        import numba
+
+        numba.set_num_threads(1)
     print(f"devices: {len(devices)} x {devices[0].platform}; {n} members, {n_tr}+{n_rec} "
           f"periods, tol {tol:g}, {args.lanes} lanes per device", flush=True)
     rows = {}
@@ -228,13 +235,14 @@ def main(argv=None):
         t = time.perf_counter()
         warm()
         warm_s = time.perf_counter() - t
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         ys, steps, status = fn()
-        run_s = time.perf_counter() - t
-        rows[label] = dict(seconds=run_s, compile=warm_s, ys=ys, steps=steps, status=status)
+        run_s, cpu_s = time.perf_counter() - t, time.process_time() - c
+        rows[label] = dict(seconds=run_s, compile=warm_s, ys=ys, steps=steps, status=status,
+                           cpu_ns=cpu_s / np.sum(steps) * 1e9)
         print(f"  {label}: {run_s:.2f} s (first call with a 1-period transient {warm_s:.1f} s), "
-              f"steps/member {np.mean(steps):.0f}, failed {int(np.sum(status != 0))}",
-              flush=True)
+              f"steps/member {np.mean(steps):.0f}, CPU {rows[label]['cpu_ns']:.0f} ns per "
+              f"member-step, failed {int(np.sum(status != 0))}", flush=True)
 
     base = gj.SatoModel(nu=1.5, stiffness=LAW, **PARAMS)
     models = batch_models(base, {"nu": nus})
@@ -287,12 +295,12 @@ def main(argv=None):
     print(f"\n{n} members x {n_tr + n_rec} mesh periods, exact Sato model (Fig. 1 set), tol "
           f"{tol:g}, {len(devices)} device(s); the CPU may be shared: compare ratios")
     print(f"{'run':44s} {'time [s]':>9s} {'/ numba':>8s} {'first [s]':>10s} {'steps/mbr':>10s} "
-          f"{'max err':>9s}")
+          f"{'CPU ns/step':>12s} {'max err':>9s}")
     for label, r in rows.items():
         err = max((np.max(np.abs(r["ys"][i] - exact[i])) for i in periodic), default=np.nan)
         r["error"] = err
         print(f"{label:44s} {r['seconds']:9.2f} {r['seconds'] / limit:8.2f} "
-              f"{r['compile']:10.1f} {np.mean(r['steps']):10.0f} {err:9.1e}")
+              f"{r['compile']:10.1f} {np.mean(r['steps']):10.0f} {r['cpu_ns']:12.0f} {err:9.1e}")
     if "engine, Kvaerno5" in rows:
         print(f"Kvaerno5 / Tsit5 (engine): "
               f"{rows['engine, Kvaerno5']['seconds'] / rows['engine, Tsit5']['seconds']:.2f}")
