@@ -20,6 +20,8 @@ class Mutation:
     file: str  # relative to the repository root
     replacements: tuple[tuple[str, str], ...]
     why: str
+    # Test files to put at the head of the (whole) default suite, where this error shows first.
+    first: tuple[str, ...] = ()
 
 
 MUTATIONS = (
@@ -35,6 +37,7 @@ MUTATIONS = (
         "gearjax/_models/muller.py",
         (('self.B = as_float_array(B, "B")', 'self.B = as_float_array(B, "B") * 1.01'),),
         "a stored Müller parameter scaled by 1 %",
+        first=("tests/test_muller.py",),
     ),
     Mutation(
         "trapezoidal-single-contact-level",
@@ -89,12 +92,14 @@ MUTATIONS = (
         (("self.B * jnp.cos(self.nu * c + self.theta)",
           "self.B * jnp.cos(self.nu * c - self.theta)"),),
         "the phase theta entering with the wrong sign",
+        first=("tests/test_model_terms.py",),
     ),
     Mutation(
         "dynamic-load-by-value",
         "gearjax/_models/sato.py",
         (("return self.mesh_stiffness(t) * g", "return 1.01 * self.mesh_stiffness(t) * g"),),
         "the dynamic load P = k g (post-processing) 1 % high",
+        first=("tests/test_model_terms.py",),
     ),
     Mutation(
         "smoothed-backlash-width",
@@ -103,6 +108,7 @@ MUTATIONS = (
           "return delta * jax.nn.softplus(x / delta) - delta * jax.nn.softplus(-(x + eta) / "
           "(1.5 * delta))"),),
         "the smoothed back-flank law with a width of 1.5 delta (still tends to the exact law)",
+        first=("tests/test_model_terms.py",),
     ),
     Mutation(
         "muller-pitch-error-sign",
@@ -112,17 +118,23 @@ MUTATIONS = (
          ("y_old = self.pitch_errors[jnp.mod(m - 1, self.z)]",
           "y_old = -self.pitch_errors[jnp.mod(m - 1, self.z)]")),
         "base-pitch errors entering the dynamics with the wrong sign",
+        first=("tests/test_muller.py",),
     ),
     Mutation(
         "muller-relief-shape",
         "gearjax/_models/muller.py",
-        (("relief_old = exit_gap**2", "relief_old = exit_gap**2.2"),),
-        "the exit relief a xi^2.2 instead of the parabola a xi^2",
+        # A cubic term rather than a power such as 2.2: exit_gap can be a rounding error below
+        # zero, where a fractional power gives NaN and would "kill" the mutation for the wrong
+        # reason (seen: a = 0 runs failing on NaN).
+        (("relief_old = exit_gap**2", "relief_old = exit_gap**2 + 0.2 * exit_gap**3"),),
+        "the exit relief a (xi^2 + 0.2 xi^3) instead of the parabola a xi^2",
+        first=("tests/test_muller.py",),
     ),
     Mutation(
         "muller-pair-stiffness",
         "gearjax/_models/muller.py",
         (("pair_stiffness=(0.5, 0.6)", "pair_stiffness=(0.5, 0.606)"),),
         "the single-contact pair stiffness 1 % high",
+        first=("tests/test_muller.py",),
     ),
 )

@@ -45,6 +45,7 @@ ROOT = Path(__file__).resolve().parents[2]
 # Test files that check the models against the independent references come first: they are fast
 # and kill most mutations. Every other test file follows in name order.
 FIRST = (
+    "tests/test_model_terms.py",
     "tests/test_sato.py",
     "tests/test_muller.py",
     "tests/test_paper_params.py",
@@ -83,9 +84,10 @@ def check_applicable(copy: Path, mutations) -> None:
                          + "\n".join(problems))
 
 
-def test_files(copy: Path) -> list[str]:
+def test_files(copy: Path, head=()) -> list[str]:
     found = sorted(str(p.relative_to(copy)) for p in (copy / "tests").glob("test_*.py"))
-    first = [f for f in FIRST if f in found]
+    first = [f for f in (*head, *FIRST) if f in found]
+    first = list(dict.fromkeys(first))
     return first + [f for f in found if f not in first]
 
 
@@ -116,8 +118,9 @@ def run_mutation(copy: Path, m, workers, timeout, tests=None):
     path.write_text(text)
     start = time.perf_counter()
     try:
+        files = tests or test_files(copy, m.first)
         proc = subprocess.run(
-            pytest_cmd(["-x", *(tests or test_files(copy))], workers), cwd=copy, env=env_for(copy),
+            pytest_cmd(["-x", *files], workers), cwd=copy, env=env_for(copy),
             capture_output=True, text=True, timeout=timeout,
         )
         out, rc = proc.stdout + proc.stderr, proc.returncode
