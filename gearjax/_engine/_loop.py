@@ -141,18 +141,55 @@ def _materialize(tree):
     there; the lane step has one consumer fusion per output field, so its decision chain was
     computed ~15 times over (measured: 4x the multiplies of the jaxpr, ~1.7 us per
     lane-iteration). `lax.optimization_barrier` does not stop this on CPU; a reduction does
-    (it ends a fusion): the maximum of the value and the smallest element of its dtype is the
+    (it ends a fusion): the maximum of each value and the smallest element of its dtype is the
     value itself, bit for bit (NaN included), with the tangent passed through.
+
+    All leaves of one shape go through ONE variadic reduction, so XLA emits them as one
+    multi-output fusion that computes their shared producers once: with one reduction per
+    leaf, every leaf's fusion recomputed the chain the leaves had in common (measured: six
+    copies of a 130-op chain for the located condition's bracket, 20% of the step's
+    operations).
     """
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    leaves = [jnp.asarray(x) for x in leaves]
+    groups = {}
+    for i, x in enumerate(leaves):
+        groups.setdefault(x.shape, []).append(i)
+    out = list(leaves)
+    for idx in groups.values():
+        res = _reduce_identity(tuple(leaves[i] for i in idx))
+        for i, r in zip(idx, res):
+            out[i] = r
+    return jax.tree_util.tree_unflatten(treedef, out)
 
-    def one(x):
-        x = jnp.asarray(x)
-        if x.dtype == jnp.bool_:
-            return jnp.any(jnp.stack([x, jnp.zeros_like(x)]), axis=0)
-        low = -jnp.inf if jnp.issubdtype(x.dtype, jnp.floating) else jnp.iinfo(x.dtype).min
-        return jnp.max(jnp.stack([x, jnp.full_like(x, low)]), axis=0)
 
-    return jax.tree_util.tree_map(one, tree)
+def _low(dtype):
+    if dtype == jnp.bool_:
+        return False
+    if jnp.issubdtype(dtype, jnp.floating):
+        return -np.inf
+    return np.iinfo(dtype).min
+
+
+@jax.custom_jvp
+def _reduce_identity(xs):
+    """`xs` (a tuple of same-shape arrays) through one variadic max-reduction over a stacked
+    axis of length two (`[x, lowest]`): the values unchanged, bit for bit."""
+    dtypes = [x.dtype for x in xs]
+    ops = tuple(jnp.stack([x, jnp.full_like(x, _low(x.dtype))]) for x in xs)
+    inits = tuple(jnp.asarray(_low(d), d) for d in dtypes)
+
+    def comb(a, b):
+        return tuple(jnp.logical_or(p, q) if d == jnp.bool_ else jnp.maximum(p, q)
+                     for p, q, d in zip(a, b, dtypes))
+
+    return tuple(lax.reduce(ops, inits, comb, (0,)))
+
+
+@_reduce_identity.defjvp
+def _reduce_identity_jvp(primals, tangents):
+    (xs,), (ts,) = primals, tangents
+    return _reduce_identity(xs), ts
 
 
 def _select(index, values):

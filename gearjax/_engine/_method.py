@@ -3,8 +3,9 @@ r"""Runge-Kutta methods taken from diffrax solvers, fused into one step for the 
 The coefficients come from the solver's public Butcher tableau (`solver.tableau`), so `solver=`
 keeps its meaning: explicit methods (`Tsit5`, `Dopri5`, `Dopri8`, `Bosh3`, ...) and ESDIRK methods
 (`Kvaerno3/4/5`, explicit first stage, constant diagonal) whose implicit stages are solved by a
-fixed number of Newton iterations on the small stage system (Jacobian by `jax.jacfwd` of the
-segment vector field, an unrolled Gaussian elimination with partial pivoting).
+fixed number of Newton iterations on the small stage system (one Jacobian per stage, by
+`jax.jacfwd` of the segment vector field at the stage predictor, inverted once by an unrolled
+Gaussian elimination with partial pivoting and reused by the stage's iterations).
 
 Dense output: `Tsit5` uses its own fifth-order interpolation (the polynomials of
 `diffrax/_solver/tsit5.py`); every other method the cubic Hermite polynomial on the step's end
@@ -94,8 +95,9 @@ def method_of(solver, newton_iterations: int = 2) -> Method:
 
 
 def _solve_small(A, r):
-    """Solve `A x = r` for a small static size by unrolled Gaussian elimination with partial
-    pivoting (vectorises across lanes, unlike a batched LAPACK call)."""
+    """Solve `A x = r` (`r` a vector or a matrix of right-hand sides) for a small static size by
+    unrolled Gaussian elimination with partial pivoting (vectorises across lanes, unlike a
+    batched LAPACK call)."""
     n = r.shape[0]
     A = [[A[i, j] for j in range(n)] for i in range(n)]
     r = [r[i] for i in range(n)]
@@ -158,6 +160,8 @@ def rk_step(method: Method, f, t, y0, h, f0, scale_fn):
     fs = [f0]
     ok = jnp.ones((), bool)
     s = method.stages
+    n = y0.shape[0]
+    eye = jnp.eye(n, dtype=y0.dtype)
     for i in range(1, s):
         ci = method.c[i]
         ti = t + ci * h
@@ -169,14 +173,18 @@ def rk_step(method: Method, f, t, y0, h, f0, scale_fn):
         gamma = method.a[i][i]
         pinc = _comb(method.a_predictor[i][:i], fs)
         z = y0 if pinc is None else y0 + h * pinc
-        n = y0.shape[0]
-        eye = jnp.eye(n, dtype=y0.dtype)
+        # One Jacobian per stage, at the stage predictor, and one inverse of I - h gamma J
+        # reused by the stage's Newton iterations (a chord iteration, as diffrax's default
+        # root finder for these methods does): a Jacobian and a factorisation per iteration
+        # cost most of the step. A model whose Jacobian does not depend on the state within
+        # a segment (an affine vector field) gets exact Newton steps; for any other model
+        # the convergence test below rejects a step whose stages did not converge.
+        inv = _solve_small(eye - (h * gamma) * _jacobian(f, ti, z), eye)
         dz = None
         for _ in range(method.newton_iterations):
             fz = f(ti, z)
-            jac = _jacobian(f, ti, z)
             residual = z - base - (h * gamma) * fz
-            dz = _solve_small(eye - (h * gamma) * jac, residual)
+            dz = _matvec(inv, residual)
             z = z - dz
         # Converged when the last Newton correction is small against the tolerance scale.
         ok = ok & (max_over(jnp.abs(dz) / scale_fn(z)) < 1e-3) & all_finite(z)
@@ -184,6 +192,18 @@ def rk_step(method: Method, f, t, y0, h, f0, scale_fn):
     y1 = y0 + h * _comb(method.b, fs)
     err = h * _comb(method.b_error, fs)
     return y1, err, fs, ok
+
+
+def _matvec(A, x):
+    """`A @ x` for a small static size, unrolled (no dot: keeps XLA's fusions)."""
+    n = x.shape[0]
+    rows = []
+    for i in range(n):
+        acc = A[i, 0] * x[0]
+        for j in range(1, n):
+            acc = acc + A[i, j] * x[j]
+        rows.append(acc)
+    return jnp.stack(rows)
 
 
 def _jacobian(f, t, y):
