@@ -8,7 +8,7 @@ trapezoidal, eps 1.5), nu in [0.5, 3], zero state, 300 transient + 100 recorded 
 rtol = atol = 1e-9. In one process:
 
 - the engine (`gearjax._engine.run_sections`) with Tsit5 and with Kvaerno5, one engine per
-  device (the script sets one host device per core), 64 lanes per device;
+  device (the script sets one host device per core), 128 lanes per device;
 - `gj.sweep(..., solver=diffrax.Tsit5())`, the present sweep (the whole batch in one chunk);
 - the compiled limit: an adaptive Tsit5 with event location and breakpoint stepping written in
   numba (`prange` over the cores), same case, same tolerance, same controller;
@@ -212,7 +212,7 @@ def main(argv=None):
     ap.add_argument("--transient", type=int, default=300)
     ap.add_argument("--record", type=int, default=100)
     ap.add_argument("--tol", type=float, default=1e-9)
-    ap.add_argument("--lanes", type=int, default=64)
+    ap.add_argument("--lanes", type=int, default=128)
     ap.add_argument("--subset", type=int, default=8, help="members checked against scipy")
     ap.add_argument("--skip-sweep", action="store_true", help="skip gj.sweep (slow)")
     ap.add_argument("--skip-kvaerno", action="store_true")

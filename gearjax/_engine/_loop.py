@@ -630,7 +630,7 @@ def _default_max_steps(n_transient, n_record, every):
 
 def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1, solver=None,
                  rtol: float = 1e-9, atol: float = 1e-9, max_steps: int | None = None,
-                 lanes: int = 64, fast_trig: bool = True, newton_iterations: int = 2,
+                 lanes: int = 128, fast_trig: bool = True, newton_iterations: int = 2,
                  devices=None) -> Sections:
     r"""Stroboscopic Poincaré sections of a batch of models by the lean lane engine.
 
@@ -645,7 +645,8 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     - `rtol`, `atol`: tolerances of the step-size controller (max norm).
     - `max_steps`: step budget per member (accepted + rejected); default
       `4096 * every * (n_transient + n_record) + 4096`.
-    - `lanes`: members integrated at once (~64 was best on a 2-core CPU; at least 2 are used).
+    - `lanes`: members integrated at once per device (128 was best on a 2-core CPU, measured
+      against 64-256; at least 2 are used).
     - `fast_trig`: evaluate the model's float64 `cos`/`sin` by the vectorisable polynomials.
     - `newton_iterations`: Newton iterations per implicit stage (ESDIRK solvers).
     - `devices`: devices to run on, one engine (with `lanes` lanes) per device, members
