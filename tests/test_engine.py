@@ -80,13 +80,18 @@ def test_engine_matches_scipy_reference_for_every_law(law):
         assert np.max(np.abs(np.asarray(sec.ys[i]) - ref)) < 1e-8
 
 
-def test_kvaerno5_engine_matches_scipy_reference():
+@pytest.mark.parametrize("law", ["rectangular", "trapezoidal"])
+def test_kvaerno5_engine_matches_scipy_reference(law):
+    # The trapezoidal law's stiffness ramps in t inside a piece, so the stage Jacobian differs
+    # from stage to stage: a Jacobian reused across the stages of a step (tried) made the
+    # Newton test fail on most steps (more rejected than accepted steps, ~50x the work).
     n_tr, n_rec = 6, 3
-    sec = run_sections(_models(NUS, stiffness="rectangular"), np.zeros((3, 2)), n_tr, n_rec,
+    sec = run_sections(_models(NUS, stiffness=law), np.zeros((3, 2)), n_tr, n_rec,
                        solver=diffrax.Kvaerno5(), rtol=TOL, atol=TOL, lanes=3)
     assert np.all(np.asarray(sec.status) == 0)
+    assert np.all(np.asarray(sec.num_rejected_steps) < 0.5 * np.asarray(sec.num_accepted_steps))
     for i, nu in enumerate(NUS):
-        ref = _ref(nu, 2 * np.pi / nu * np.arange(n_tr, n_tr + n_rec), law="rectangular")
+        ref = _ref(nu, 2 * np.pi / nu * np.arange(n_tr, n_tr + n_rec), law=law)
         assert np.max(np.abs(np.asarray(sec.ys[i]) - ref)) < 1e-8
 
 
