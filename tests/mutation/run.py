@@ -119,8 +119,12 @@ def run_mutation(copy: Path, m, workers, timeout, tests=None):
     start = time.perf_counter()
     try:
         files = tests or test_files(copy, m.first)
+        # --maxschedchunk 1: xdist hands out one test at a time, so -x stops within a test or
+        # two of the first failure (by default each worker is first sent ~1/8 of the suite and
+        # runs all of it before it stops: 14-70 more tests, minutes).
+        extra = ["--maxschedchunk", "1"] if workers else []
         proc = subprocess.run(
-            pytest_cmd(["-x", *files], workers), cwd=copy, env=env_for(copy),
+            pytest_cmd(["-x", *extra, *files], workers), cwd=copy, env=env_for(copy),
             capture_output=True, text=True, timeout=timeout,
         )
         out, rc = proc.stdout + proc.stderr, proc.returncode
