@@ -37,18 +37,9 @@ import gearjax as gj  # noqa: E402
 from gearjax._engine import batch_models, run_sections  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+# The case of bench_sweep.py, shared with it (Fig. 1 set, nu swept).
+from bench_sweep import LAW, PARAMS, period_of  # noqa: E402
 from reference import sato_reference  # noqa: E402
-
-PARAMS = dict(zeta=0.08, B=3.5, B0=1.0, eta=7.0, theta=0.0)  # Fig. 1 set, nu swept
-LAW = "trapezoidal"
-
-
-def period_of(ys, tol=1e-6, max_period=8):
-    """Smallest p <= max_period with |y_{i+p} - y_i| < tol over the recorded points, else 0."""
-    for p in range(1, max_period + 1):
-        if np.max(np.abs(ys[p:] - ys[:-p])) < tol * (1 + np.max(np.abs(ys))):
-            return p
-    return 0
 
 
 # Tsit5 coefficients (diffrax's tableau), and its interpolation expanded into monomials.
