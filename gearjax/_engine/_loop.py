@@ -646,7 +646,8 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     - `max_steps`: step budget per member (accepted + rejected); default
       `4096 * every * (n_transient + n_record) + 4096`.
     - `lanes`: members integrated at once per device (128 was best on a 2-core CPU, measured
-      against 64-256; at least 2 are used).
+      against 64-256; at least 2 are used, and no more than the members per device rounded up
+      to a power of two).
     - `fast_trig`: evaluate the model's float64 `cos`/`sin` by the vectorisable polynomials.
     - `newton_iterations`: Newton iterations per implicit stage (ESDIRK solvers).
     - `devices`: devices to run on, one engine (with `lanes` lanes) per device, members
@@ -690,13 +691,18 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     # At least two lanes: with one, XLA simplifies the size-1 lane axis away and compiles a
     # different (scalar) program whose rounding differs in the last bits (measured: 5e-14 on
     # one member); from two lanes up every lane count gives bit-identical members.
+    devices = tuple(devices) if devices is not None else (None,)
+    n_dev = len(devices)
+    # No more lanes than members per device, rounded up to a power of two: idle lanes still
+    # cost every iteration (64 members on 2 devices: 0.37 s at 128 lanes, 0.14 s at 32), and
+    # the rounding bounds the number of compiled lane counts (results do not depend on it).
+    per_device = -(-n_batch // n_dev)
+    lanes = min(int(lanes), 1 << max(per_device - 1, 1).bit_length())
     cfg = _Config(method, float(rtol), float(atol), int(n_record), int(every),
-                  max(int(lanes), 2), bool(fast_trig))
+                  max(lanes, 2), bool(fast_trig))
     # n_transient and max_steps are traced: changing them does not recompile.
     n_tr = jnp.asarray(n_transient, jnp.int32)
     budget = jnp.asarray(max_steps, jnp.int32)
-    devices = tuple(devices) if devices is not None else (None,)
-    n_dev = len(devices)
     # The queue runs longest-expected first (the longest simulated time, n periods of T), so
     # that the last members to finish are short ones and the lanes stay busy; members are then
     # interleaved across devices (queue position q on device q mod D), padded with copies of
