@@ -33,6 +33,7 @@ import numpy as np
 from jax import lax
 
 from .._custom_types import Array, Float, Int
+from .._integrate import check_count, check_tolerance
 from .._status import Status
 from . import _method
 from ._trig import with_fast_trig
@@ -666,15 +667,12 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 1),
                           ("every", every, 1), ("lanes", lanes, 1),
                           ("newton_iterations", newton_iterations, 1)):
-        if not (isinstance(val, (int, np.integer)) and not isinstance(val, bool) and val >= lo):
-            raise ValueError(f"{name} = {val!r} is out of range; allowed: integer >= {lo}")
-    for name, tol in (("rtol", rtol), ("atol", atol)):
-        if not (isinstance(tol, (int, float)) and np.isfinite(tol) and 0 < tol < 1):
-            raise ValueError(f"{name} = {tol!r} is out of range; allowed: 0 < {name} < 1")
+        check_count(name, val, lo)
+    check_tolerance("rtol", rtol)
+    check_tolerance("atol", atol)
     if max_steps is None:
         max_steps = _default_max_steps(n_transient, n_record, every)
-    if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1):
-        raise ValueError(f"max_steps = {max_steps!r} is out of range; allowed: integer >= 1")
+    check_count("max_steps", max_steps)
     y0 = jnp.asarray(y0)
     if y0.ndim != 2:
         raise ValueError(f"y0 must have shape (batch, state); got shape {y0.shape}")
