@@ -1,5 +1,11 @@
 """gearjax: nonlinear gear dynamics in JAX (Dyk, Krupa, Osiński 1994, and beyond)."""
 
+# ruff: noqa: E402
+# (the call below must run before the other imports)
+from ._devices import use_all_cores as _use_all_cores
+
+_use_all_cores()  # one JAX CPU device per core, before any JAX computation (gearjax/_devices.py)
+
 from ._integrate import (
     default_solver as default_solver,
     flow as flow,

@@ -6,11 +6,12 @@ import sys
 
 
 def _setup_jax(devices: int | None = None):
-    """Float64 on, and one XLA host device per core (a real speed-up for sharded sweeps)."""
-    n = devices or os.cpu_count() or 1
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+    """Float64 on, and one JAX CPU device per core, or `devices` of them (a real speed-up for
+    sharded sweeps); a count already in `XLA_FLAGS` or `jax_num_cpu_devices` is kept
+    (`gearjax._devices.use_all_cores`)."""
+    from ._devices import use_all_cores
+
+    use_all_cores(devices or None)
     import jax
 
     jax.config.update("jax_enable_x64", True)
