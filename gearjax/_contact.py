@@ -37,18 +37,28 @@ def smooth_backlash(x, eta, delta):
     return delta * jax.nn.softplus(x / delta) - delta * jax.nn.softplus(-(x + eta) / delta)
 
 
-def region_of(x, v, eta, band):
+def region_of(x, v, eta, band, a=None):
     """Contact region of a state, robust on the boundaries.
 
     Within `band` of a boundary the direction of travel decides, so that a trajectory that was
     stopped on a boundary (at an event, or at a sampling time) restarts on the side it is moving
-    into. With `v == 0` on the boundary the side of the dead zone wins only if the state is
-    strictly inside it; the event machinery then corrects any wrong choice at the first crossing.
+    into. At rest on a boundary (`|v| <= band`) the acceleration `a` there decides (the same
+    in both regions, the backlash force being zero on the boundary): a state at rest at
+    `x = 0` whose forcing points into the dead zone starts separated. (Without `a`, or with
+    `a == 0`, the flank wins; the reference engine cannot correct a wrong choice later, its
+    event condition starting at zero: found when the lane engine, started at t0 = 2.0 with
+    nu = 1.6 from rest, agreed with the scipy reference to 3e-10 and `gearjax.poincare` was
+    off by 0.9.)
     """
     at_zero = jnp.abs(x) <= band
     at_eta = jnp.abs(x + eta) <= band
     plain = jnp.where(x >= 0, DRIVE, jnp.where(x <= -eta, BACK, SEPARATED))
-    on_zero = jnp.where(v < 0, SEPARATED, DRIVE)
-    on_eta = jnp.where(v > 0, SEPARATED, BACK)
+    if a is None:
+        a = jnp.zeros_like(v)
+    rest = jnp.abs(v) <= band
+    on_zero = jnp.where(rest, jnp.where(a < 0, SEPARATED, DRIVE),
+                        jnp.where(v < 0, SEPARATED, DRIVE))
+    on_eta = jnp.where(rest, jnp.where(a > 0, SEPARATED, BACK),
+                       jnp.where(v > 0, SEPARATED, BACK))
     region = jnp.where(at_zero, on_zero, jnp.where(at_eta, on_eta, plain))
     return region.astype(jnp.int32)

@@ -26,6 +26,7 @@ import os
 import tempfile
 import warnings
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -34,7 +35,10 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from ._compat import shard_map_compatible
-from ._integrate import _check_state, check_count, make_config, poincare_points
+from ._engine import batch_models, run_sections
+from ._engine._loop import _default_max_steps
+from ._engine._method import method_of
+from ._integrate import _check_state, check_count, check_tolerance, make_config, poincare_points
 from ._lyapunov import _finish, _gear_tangent_stage, _gear_transient
 from ._models._base import AbstractGearModel
 from ._status import Status
@@ -268,11 +272,11 @@ def _make_runner(devices, cfg, n_record, every, vmap_size, n_blocks=None):
 
 def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record: int, *,
           rtol: float = 1e-9, atol: float = 1e-9, solver=None, every: int = 1, t0: float = 0.0,
-          chunk_size: int | None = None, devices=None, checkpoint=None, progress: bool = True,
-          max_steps: int = 100_000, max_segments=None, refine_events=None,
-          vmap_size: int | None = None, warn_failed: bool = True, lyapunov: bool = False,
-          n_blocks: int = 10, classify: bool = False, max_period: int = 16,
-          period_tol: float = 1e-6) -> SweepResult:
+          engine: str = "lanes", lanes: int = 128, chunk_size: int | None = None,
+          devices=None, checkpoint=None, progress: bool = True, max_steps: int | None = None,
+          max_segments=None, refine_events=None, vmap_size: int | None = None,
+          warn_failed: bool = True, lyapunov: bool = False, n_blocks: int = 10,
+          classify: bool = False, max_period: int = 16, period_tol: float = 1e-6) -> SweepResult:
     r"""Poincaré sections of a model for a batch of parameter values (bifurcation diagrams, maps).
 
     **Arguments:**
@@ -284,17 +288,32 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
       member: `{"pitch_errors": errors}` with `errors` of shape `(batch, z)`.
     - `y0`: initial state, `(2,)` for all members or `(batch, 2)`.
     - `n_transient`, `n_record`: section periods discarded, then recorded.
-    - `rtol`, `atol`, `solver`, `max_steps`, `max_segments`, `refine_events`: as `simulate`.
+    - `rtol`, `atol`: tolerances of the step-size controller (max norm).
+    - `solver`: a diffrax Runge-Kutta solver (default `diffrax.Tsit5()`: these models are not
+      stiff at the paper's parameters, measured: Kvaerno5 takes the same number of steps,
+      33 663 against 32 977 per member on the benchmark case, at 2.5x the cost per step).
+    - `engine`: `"lanes"` (default), the batched lane engine (`docs/engine.md`): the
+      solver's own tableau fused by hand, contact switches located on the dense output
+      (grazing contacts inside a step included), steps clipped onto every stiffness
+      breakpoint; or `"diffrax"`, the reference engine (`diffeqsolve` per segment with
+      `diffrax.Event`, vmapped and sharded), against which the lane engine is tested.
     - `every`: mesh periods per section period.
-    - `chunk_size`: members per compiled call (rounded up to a multiple of the device count);
-      default 64 per device. Smaller chunks waste fewer masked steps of the slowest member;
-      larger ones amortise the per-call overhead.
-    - `devices`: devices to shard over (default: all of `jax.devices()`).
-    - `vmap_size`: members integrated in lockstep on each device. `None` vmaps the whole shard;
-      an integer `k` runs `jax.lax.map(..., batch_size=k)` (k members vmapped at a time, the
-      groups one after the other), which avoids the lockstep waste of vmap (every member waits
-      for the slowest) at the price of less vectorisation. Default `None`; see
-      `benchmarks/RESULTS.md` for measurements.
+    - `lanes`: (lane engine) members integrated at once per device (128 measured best on a
+      2-core CPU; fewer are used for small batches).
+    - `chunk_size`: members per call, the unit of progress and of checkpoints; default
+      16 lanes' worth per device for the lane engine (results do not depend on it), 64 per
+      device for the diffrax engine (smaller chunks waste fewer masked steps of the slowest
+      member there).
+    - `devices`: devices to run on (default: all of `jax.devices()`, see "All cores" in the
+      README). The lane engine runs one engine per device with the members interleaved; the
+      diffrax engine shards each chunk with `jax.shard_map`. After
+      `jax.distributed.initialize` each process runs its share of every chunk on its local
+      devices and the results are gathered on every process.
+    - `max_steps`: the step budget: per member in total for the lane engine (default
+      `4096 * every * (n_transient + n_record) + 4096`), per segment for the diffrax engine
+      (default 100 000).
+    - `max_segments`, `refine_events`, `vmap_size`: diffrax engine only, as in `simulate`;
+      `vmap_size = k` runs `jax.lax.map(..., batch_size=k)` over each shard.
     - `checkpoint`: a directory; each finished chunk is written there atomically, and a rerun
       with the same arguments resumes from it (bit-identical results). A directory holding a
       different sweep raises.
@@ -306,7 +325,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
       blocks. Costs about 2-3x the plain sweep (forward-mode tangents). With `every = 1` the
       points are those of the plain sweep (the same primal operations); with `every > 1` the
       flow restarts at every mesh period instead of every section, which moves the points by
-      rounding only (tested to 1e-12 on a damped set).
+      rounding only (tested to 1e-12 on a damped set). On the lane engine the tangents ride
+      in the lanes after the transient and the points are bit-identical to the plain sweep's.
     - `classify`: add `regime` and `period` from `gearjax.classify` (the points, and the
       exponents when `lyapunov=True`); `max_period` (capped at `n_record // 2`) and
       `period_tol` are its `max_period` and `tol`.
@@ -319,12 +339,18 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 1),
                           ("every", every, 1)):
         check_count(name, val, lo)
+    if engine not in ("lanes", "diffrax"):
+        raise ValueError(f"engine = {engine!r} is not an engine; allowed: 'lanes' (the batched "
+                         "lane engine, default) or 'diffrax' (the reference engine)")
     y0 = np.asarray(y0, dtype=float)
     _check_state(y0)
     if y0.ndim == 1:
         y0 = np.broadcast_to(y0, (n, 2))
     elif y0.shape != (n, 2):
         raise ValueError(f"y0 must have shape (2,) or (batch, 2) = ({n}, 2); got {y0.shape}")
+    if not (isinstance(t0, (int, float, np.floating, np.integer)) and not isinstance(t0, bool)
+            and np.isfinite(t0)):
+        raise ValueError(f"t0 = {t0!r} is out of range; allowed: a finite number")
     devices = list(jax.devices() if devices is None else devices)
     n_dev = len(devices)
     if n_dev == 0:
@@ -335,24 +361,76 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         raise ValueError(f"vmap_size = {vmap_size!r} is out of range; allowed: None or an "
                          "integer >= 1")
     check_count("n_blocks", n_blocks)
+    check_count("lanes", lanes)
     if classify and n_record < 2:
         raise ValueError(f"n_record = {n_record!r} is out of range for classify=True; allowed: "
                          "integer >= 2")
-    if chunk_size is None:
-        chunk_size = 64 * n_dev
-    check_count("chunk_size", chunk_size)
-    chunk_size = min(int(chunk_size), -(-n // n_dev) * n_dev)
-    chunk_size = -(-chunk_size // n_dev) * n_dev
-    cfg = make_config(solver, rtol, atol, max_steps, max_segments, refine_events,
-                      span_periods=every)
+    if solver is None:
+        solver = diffrax.Tsit5()
     dtype = jnp.result_type(model.nu)
-    settings = dict(names=list(names), n=n, n_transient=int(n_transient),
-                    n_record=int(n_record), every=int(every), t0=float(t0), rtol=rtol,
-                    atol=atol, solver=repr(cfg.solver), chunk_size=chunk_size, n_devices=n_dev,
-                    max_steps=max_steps, max_segments=cfg.max_segments,
-                    refine_events=cfg.refine_events, model=type(model).__name__,
-                    vmap_size=vmap_size, lyapunov=bool(lyapunov),
-                    n_blocks=int(n_blocks) if lyapunov else None)
+    common = dict(names=list(names), n=n, n_transient=int(n_transient),
+                  n_record=int(n_record), every=int(every), t0=float(t0), rtol=rtol,
+                  atol=atol, model=type(model).__name__, lyapunov=bool(lyapunov),
+                  n_blocks=int(n_blocks) if lyapunov else None, engine=engine)
+    if engine == "lanes":
+        for name, val in (("max_segments", max_segments), ("refine_events", refine_events),
+                          ("vmap_size", vmap_size)):
+            if val is not None:
+                raise ValueError(f"{name} = {val!r} applies to engine='diffrax' only; the lane "
+                                 "engine has no segments, re-steps onto located switches "
+                                 "where the method needs it, and runs lanes, not vmapped "
+                                 "groups (leave it None)")
+        if max_steps is None:
+            max_steps = _default_max_steps(n_transient, n_record, every)
+        check_count("max_steps", max_steps)
+        method_of(solver)  # a clear error for a solver without a tableau, before any work
+        check_tolerance("rtol", rtol)
+        check_tolerance("atol", atol)
+        if chunk_size is None:
+            chunk_size = 16 * lanes * n_dev
+        check_count("chunk_size", chunk_size)
+        chunk_size = min(int(chunk_size), n)
+        # The lane engine's results depend on neither the chunk size nor the device count:
+        # a checkpoint written with one resumes with another (only the chunk size fixes the
+        # files' layout).
+        settings = dict(common, solver=repr(solver), chunk_size=chunk_size,
+                        max_steps=int(max_steps))
+        local_devices = [d for d in devices if d.process_index == jax.process_index()]
+
+        def run_chunk(idx):
+            return _lanes_chunk(model, names, [v[idx] for v in values], y0[idx], t0, dtype,
+                                n_transient, n_record, every, solver, rtol, atol,
+                                int(max_steps), lanes, local_devices, lyapunov, n_blocks)
+    else:
+        if chunk_size is None:
+            chunk_size = 64 * n_dev
+        check_count("chunk_size", chunk_size)
+        chunk_size = min(int(chunk_size), -(-n // n_dev) * n_dev)
+        chunk_size = -(-chunk_size // n_dev) * n_dev
+        cfg = make_config(solver, rtol, atol, 100_000 if max_steps is None else max_steps,
+                          max_segments, refine_events, span_periods=every)
+        settings = dict(common, solver=repr(cfg.solver), chunk_size=chunk_size,
+                        n_devices=n_dev, max_steps=cfg.max_steps,
+                        max_segments=cfg.max_segments, refine_events=cfg.refine_events,
+                        vmap_size=vmap_size)
+        arrays, static = eqx.partition(model, eqx.is_array)
+        run, sharding = _make_runner(tuple(devices), cfg, int(n_record), int(every), vmap_size,
+                                     int(n_blocks) if lyapunov else None)
+
+        def run_chunk(idx):
+            # Pad to the chunk size with the last member (one compiled shape).
+            size = idx.size
+            idx = np.concatenate([idx, np.full(chunk_size - size, idx[-1])])
+            vals = tuple(_global_array(np.asarray(v[idx], dtype), sharding) for v in values)
+            ys0 = _global_array(np.asarray(y0[idx], dtype), sharding)
+            with shard_map_compatible():
+                out = run(arrays, static, names, vals, ys0, jnp.asarray(n_transient),
+                          jnp.asarray(t0, dtype))
+            ts, ys, status, steps, events, exps, spread = (_to_host(o)[:size] for o in out)
+            piece = dict(ts=ts, ys=ys, status=status, num_steps=steps, num_events=events)
+            if lyapunov:
+                piece.update(exponents=exps, spread=spread)
+            return piece
 
     n_chunks = -(-n // chunk_size)
     done = {}
@@ -378,9 +456,6 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
                 with np.load(path) as z:
                     done[i] = {k: z[k] for k in z.files}
 
-    arrays, static = eqx.partition(model, eqx.is_array)
-    run, sharding = _make_runner(tuple(devices), cfg, int(n_record), int(every), vmap_size,
-                                 int(n_blocks) if lyapunov else None)
     from tqdm.auto import tqdm
 
     bar = tqdm(total=n, desc="sweep", unit="member", disable=not progress)
@@ -391,16 +466,7 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         if i in done:
             pieces.append(done[i])
             continue
-        idx = np.minimum(np.arange(lo, lo + chunk_size), n - 1)  # pad with the last member
-        vals = tuple(_global_array(np.asarray(v[idx], dtype), sharding) for v in values)
-        ys0 = _global_array(np.asarray(y0[idx], dtype), sharding)
-        with shard_map_compatible():
-            out = run(arrays, static, names, vals, ys0, jnp.asarray(n_transient),
-                      jnp.asarray(t0, dtype))
-        ts, ys, status, steps, events, exps, spread = (_to_host(o)[: hi - lo] for o in out)
-        piece = dict(ts=ts, ys=ys, status=status, num_steps=steps, num_events=events)
-        if lyapunov:
-            piece.update(exponents=exps, spread=spread)
+        piece = run_chunk(np.arange(lo, hi))
         if checkpoint is not None and jax.process_index() == 0:
             _atomic_savez(os.path.join(checkpoint, f"chunk_{i:06d}.npz"), **piece)
         pieces.append(piece)
@@ -436,3 +502,45 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
             stacklevel=2,
         )
     return result
+
+
+def _lanes_chunk(model, names, values, y0, t0, dtype, n_transient, n_record, every, solver,
+                 rtol, atol, max_steps, lanes, devices, lyapunov, n_blocks):
+    """One chunk on the lane engine; after `jax.distributed.initialize`, member `j` of the
+    chunk runs on process `j mod P` and the results are gathered on every process."""
+    n_proc, rank = jax.process_count(), jax.process_index()
+    size = y0.shape[0]
+    mine = np.arange(rank, size, n_proc) if n_proc > 1 else np.arange(size)
+    models = batch_models(model, dict(zip(names, [np.asarray(v[mine]) for v in values])),
+                          mine.size)
+    sec = run_sections(models, np.asarray(y0[mine], dtype), int(n_transient), int(n_record),
+                       every=int(every), solver=solver, rtol=rtol, atol=atol,
+                       max_steps=max_steps, lanes=lanes, devices=devices, t0=t0,
+                       lyapunov=lyapunov, n_blocks=n_blocks)
+    period = np.asarray(models.period, float).reshape(-1)
+    ts = float(t0) + (n_transient + np.arange(n_record))[None, :] * (every * period[:, None])
+    piece = dict(ts=ts.astype(dtype), ys=np.asarray(sec.ys), status=np.asarray(sec.status),
+                 num_steps=np.asarray(sec.num_steps), num_events=np.asarray(sec.num_events))
+    if lyapunov:
+        piece.update(exponents=np.asarray(sec.exponents), spread=np.asarray(sec.spread))
+    if n_proc > 1:
+        piece = _gather_strided(piece, size, n_proc)
+    return piece
+
+
+def _gather_strided(piece, size, n_proc):
+    """Every process's rows `rank::n_proc` of a chunk, gathered into the whole chunk on every
+    process (rows padded to one length for the collective)."""
+    from jax.experimental import multihost_utils
+
+    per = -(-size // n_proc)
+    out = {}
+    for k, v in piece.items():
+        pad = np.concatenate([v, np.zeros((per - v.shape[0],) + v.shape[1:], v.dtype)])
+        allv = np.asarray(multihost_utils.process_allgather(pad))  # (n_proc, per, ...)
+        whole = np.empty((size,) + v.shape[1:], v.dtype)
+        for r in range(n_proc):
+            rows = np.arange(r, size, n_proc)
+            whole[rows] = allv[r, : rows.size]
+        out[k] = whole
+    return out

@@ -21,27 +21,32 @@ BASE = dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def test_sweep_equals_loop_of_poincare_calls():
+# The reference engine's sweep is the same computation as a loop of `poincare` calls (bit for bit
+# up to the batch coupling of vmapped events); the lane engine agrees with it to the tolerance.
+@pytest.mark.parametrize("engine, tol", [("diffrax", 1e-12), ("lanes", 1e-8)])
+def test_sweep_equals_loop_of_poincare_calls(engine, tol):
     model = gj.SatoModel(**BASE)
     params = {"nu": np.array([1.2, 1.45, 1.7, 2.2, 2.6]), "B": np.array([3.5, 3.0, 2.5, 2.0, 3.5])}
     res = gj.sweep(model, params, np.zeros(2), 3, 4, solver=diffrax.Tsit5(), chunk_size=2,
-                   progress=False)
+                   progress=False, engine=engine)
     assert res.ys.shape == (5, 4, 2) and res.status.shape == (5,)
     assert np.all(res.ok) and np.all(res.num_steps > 0)
     for i in range(5):
         m = gj.SatoModel(**(BASE | {"nu": params["nu"][i], "B": params["B"][i]}))
         sec = gj.poincare(m, jnp.zeros(2), 3, 4, rtol=1e-9, atol=1e-9, solver=diffrax.Tsit5())
-        assert np.max(np.abs(np.asarray(sec.ys) - res.ys[i])) < 1e-12
+        assert np.max(np.abs(np.asarray(sec.ys) - res.ys[i])) < tol
         np.testing.assert_allclose(res.ts[i], np.asarray(sec.ts), rtol=1e-15)
 
 
-def test_sweep_members_match_scipy_reference():
+@pytest.mark.parametrize("engine, solver", [("diffrax", diffrax.Tsit5()), ("lanes", None),
+                                            ("lanes", diffrax.Kvaerno5())])
+def test_sweep_members_match_scipy_reference(engine, solver):
     # Values, not only sweep == loop: each member against the independent scipy reference,
     # built from the same literal set (the Fig. 1 set with nu swept), never from the model.
     d = SATO_SETS["fig1"]
     nus = [1.3, 1.5, 1.8]
     res = gj.sweep(gj.SatoModel(**d), {"nu": np.array(nus)}, np.zeros(2), 2, 3,
-                   solver=diffrax.Tsit5(), rtol=1e-10, atol=1e-10, progress=False)
+                   solver=solver, rtol=1e-10, atol=1e-10, progress=False, engine=engine)
     assert np.all(res.ok) and res.ys.shape == (3, 3, 2)
     for i, nu in enumerate(nus):
         member = d | {"nu": nu}
@@ -52,25 +57,29 @@ def test_sweep_members_match_scipy_reference():
     assert np.min(np.abs(np.diff(res.ys[:, -1, 0]))) > 1e-3  # nu acts: the members differ
 
 
-@pytest.mark.slow
 def test_sweep_of_smoothed_model_and_default_solver():
     model = gj.SatoModel(**BASE, smoothing=0.05)
     res = gj.sweep(model, {"zeta": np.array([0.05, 0.1])}, np.zeros(2), 1, 2, progress=False)
+    assert res.info["engine"] == "lanes" and "Tsit5" in res.info["solver"]
     sec = gj.poincare(gj.SatoModel(**(BASE | {"zeta": 0.1}), smoothing=0.05), jnp.zeros(2), 1, 2,
-                      rtol=1e-9, atol=1e-9)
-    assert np.max(np.abs(res.ys[1] - np.asarray(sec.ys))) < 1e-12
+                      rtol=1e-10, atol=1e-10)
+    assert np.max(np.abs(res.ys[1] - np.asarray(sec.ys))) < 1e-8
 
 
 LYAP_BASE = dict(zeta=0.1, nu=1.5, B=3.5, B0=1.0, eta=7.0)
 LYAP_NUS = np.array([1.2, 2.0, 2.6])  # periodic responses at zeta = 0.1 (no chaos amplification)
 
 
-def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum():
+@pytest.mark.parametrize("engine", ["diffrax", "lanes"])
+def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum(engine):
     model = gj.SatoModel(**LYAP_BASE)
-    kw = dict(solver=diffrax.Tsit5(), progress=False)
+    kw = dict(solver=diffrax.Tsit5(), progress=False, engine=engine)
     plain = gj.sweep(model, {"nu": LYAP_NUS}, np.zeros(2), 30, 16, **kw)
     res = gj.sweep(model, {"nu": LYAP_NUS}, np.zeros(2), 30, 16, lyapunov=True, n_blocks=4,
                    classify=True, max_period=8, **kw)
+    if engine == "lanes":
+        # The tangents ride in the lanes after the transient: the points are the plain ones.
+        assert np.array_equal(res.ys, plain.ys)
     assert np.max(np.abs(res.ys - plain.ys)) < 1e-12
     assert res.exponents.shape == (3, 2) and res.spread.shape == (3, 2)
     # Liouville: the spectrum sums to -2 zeta.
@@ -89,9 +98,10 @@ def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum():
 
 
 @pytest.mark.slow
-def test_sweep_with_lyapunov_every_two_periods_and_round_trip(tmp_path):
+@pytest.mark.parametrize("engine", ["diffrax", "lanes"])
+def test_sweep_with_lyapunov_every_two_periods_and_round_trip(tmp_path, engine):
     model = gj.SatoModel(**LYAP_BASE)
-    kw = dict(solver=diffrax.Tsit5(), progress=False)
+    kw = dict(solver=diffrax.Tsit5(), progress=False, engine=engine)
     plain = gj.sweep(model, {"nu": LYAP_NUS[:2]}, np.zeros(2), 5, 3, every=2, **kw)
     res = gj.sweep(model, {"nu": LYAP_NUS[:2]}, np.zeros(2), 5, 3, every=2, lyapunov=True,
                    checkpoint=tmp_path / "ck", **kw)
@@ -113,7 +123,7 @@ def test_repeated_sweeps_reuse_the_compiled_runner():
     from gearjax._sweep import _make_runner
 
     model = gj.SatoModel(**BASE)
-    kw = dict(solver=diffrax.Tsit5(), progress=False)
+    kw = dict(solver=diffrax.Tsit5(), progress=False, engine="diffrax")
     gj.sweep(model, {"nu": [1.5, 1.6]}, np.zeros(2), 1, 2, **kw)
     before = _make_runner.cache_info()
     # other values, another model field, another transient: same shapes and settings
@@ -128,14 +138,16 @@ def test_grid_is_an_outer_product():
     assert g["B"].tolist() == [0.5, 1.5] * 3
 
 
-def test_failed_member_is_flagged_warned_and_not_plotted():
+# A long mesh period (nu = 0.5) needs more steps than the budget allows: per segment on the
+# diffrax engine, per member on the lane engine (measured: 335 steps for nu = 0.5, 109 for 3).
+@pytest.mark.parametrize("engine, budget", [("diffrax", 60), ("lanes", 200)])
+def test_failed_member_is_flagged_warned_and_not_plotted(engine, budget):
     import matplotlib.pyplot as plt
 
     model = gj.SatoModel(**BASE)
-    # A long mesh period (nu = 0.5) needs more steps per segment than the budget allows.
     with pytest.warns(UserWarning, match=r"1 of 2 members failed.*nu=0\.5"):
         res = gj.sweep(model, {"nu": np.array([0.5, 3.0])}, np.zeros(2), 1, 2,
-                       solver=diffrax.Tsit5(), max_steps=60, progress=False)
+                       solver=diffrax.Tsit5(), max_steps=budget, progress=False, engine=engine)
     assert res.status.tolist() == [gj.Status.MAX_STEPS, gj.Status.SUCCESS]
     assert np.all(np.isnan(res.ys[0])) and np.all(np.isfinite(res.ys[1]))
     assert res.n_failed == 1
@@ -172,9 +184,36 @@ model = gj.SatoModel(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)
 nus = np.linspace(1.3, 2.4, 8)
 def run(devices, checkpoint=None):
     return gj.sweep(model, {{"nu": nus}}, np.zeros(2), 2, 3, solver=diffrax.Tsit5(),
-                    chunk_size=2, devices=devices, checkpoint=checkpoint, progress=False)
+                    chunk_size=2, devices=devices, checkpoint=checkpoint, progress=False,
+                    engine="diffrax")
 {body}
 """
+
+
+def test_lane_engine_sweep_is_bit_identical_across_devices_and_chunks_and_resumes(tmp_path):
+    # The lane engine: a member's result depends on neither the device count nor the chunk
+    # size, so a checkpoint written on one device resumes on two.
+    import jax
+
+    if len(jax.devices()) < 2:
+        pytest.skip("needs two CPU devices (import gearjax on a machine with 2+ cores)")
+    model = gj.SatoModel(**BASE)
+    nus = np.linspace(1.3, 2.4, 7)
+    kw = dict(solver=diffrax.Tsit5(), progress=False, lyapunov=True, n_blocks=2)
+    one = gj.sweep(model, {"nu": nus}, np.zeros(2), 2, 3, devices=jax.devices()[:1],
+                   chunk_size=3, checkpoint=tmp_path / "ck", **kw)
+    two = gj.sweep(model, {"nu": nus}, np.zeros(2), 2, 3, chunk_size=7, **kw)
+    for field in ("ys", "status", "num_steps", "num_events", "exponents", "spread"):
+        assert np.array_equal(getattr(one, field), getattr(two, field), equal_nan=True), field
+    # Drop the last chunk of the one-device checkpoint; resume it on both devices.
+    chunks = sorted((tmp_path / "ck").glob("chunk_*.npz"))
+    assert len(chunks) == 3
+    chunks[-1].unlink()
+    resumed = gj.sweep(model, {"nu": nus}, np.zeros(2), 2, 3, chunk_size=3,
+                       checkpoint=tmp_path / "ck", **kw)
+    assert np.array_equal(resumed.ys, one.ys) and np.array_equal(resumed.exponents,
+                                                                 one.exponents)
+    assert len(list((tmp_path / "ck").glob("chunk_*.npz"))) == 3
 
 
 @pytest.mark.slow
@@ -184,9 +223,9 @@ assert len(jax.devices()) == 2, jax.devices()
 a = run(None)
 b = run(jax.devices()[:1])
 la = gj.sweep(model, {"nu": nus[:4]}, np.zeros(2), 2, 3, solver=diffrax.Tsit5(), chunk_size=2,
-              lyapunov=True, progress=False)
+              lyapunov=True, progress=False, engine="diffrax")
 lb = gj.sweep(model, {"nu": nus[:4]}, np.zeros(2), 2, 3, solver=diffrax.Tsit5(), chunk_size=2,
-              lyapunov=True, devices=jax.devices()[:1], progress=False)
+              lyapunov=True, devices=jax.devices()[:1], progress=False, engine="diffrax")
 print("MAXDIFF", np.max(np.abs(a.ys - b.ys)), "LYAPDIFF",
       np.max(np.abs(la.exponents - lb.exponents)))
 """
@@ -260,14 +299,15 @@ def test_sweep_result_round_trip(tmp_path):
     assert np.array_equal(back.ys, res.ys) and back.params.keys() == res.params.keys()
 
 
-def test_sweep_over_a_non_scalar_field_equals_loop():
+@pytest.mark.parametrize("engine, tol", [("diffrax", 1e-12), ("lanes", 1e-8)])
+def test_sweep_over_a_non_scalar_field_equals_loop(engine, tol):
     # One pitch-error vector per member (shape (batch, z)); sections every z periods. A damped
     # set: at zeta = 0.08 the batch-composition effect of vmapped events (docs/integration.md)
     # grows to 1.2e-11 over these 15 periods (a one-member sweep equals poincare bit for bit).
     base = gj.MullerModel(zeta=0.2, nu=1.5, B=3.5, B0=1.0, eta=7.0, a=20.0, b=2.0,
                           pitch_errors=np.zeros(3))
     errors = np.array([[0.0, 0.0, 0.0], [0.3, -0.2, 0.1], [-0.4, 0.5, 0.0]])
-    kw = dict(solver=diffrax.Tsit5(), progress=False)
+    kw = dict(solver=diffrax.Tsit5(), progress=False, engine=engine)
     res = gj.sweep(base, {"pitch_errors": errors, "nu": [1.5, 1.5, 1.4]}, np.zeros(2), 2, 3,
                    every=3, **kw)
     for i in range(3):
@@ -275,7 +315,7 @@ def test_sweep_over_a_non_scalar_field_equals_loop():
                            b=2.0, pitch_errors=errors[i])
         sec = gj.poincare(m, jnp.zeros(2), 2, 3, every=3, rtol=1e-9, atol=1e-9,
                           solver=diffrax.Tsit5())
-        assert np.max(np.abs(np.asarray(sec.ys) - res.ys[i])) < 1e-12
+        assert np.max(np.abs(np.asarray(sec.ys) - res.ys[i])) < tol
     assert np.max(np.abs(res.ys[1] - res.ys[0])) > 1e-3  # the errors matter
     with pytest.raises(ValueError, match=r"pitch_errors.*shape"):
         gj.sweep(base, {"pitch_errors": np.zeros((3, 4))}, np.zeros(2), 1, 1, **kw)

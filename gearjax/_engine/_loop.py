@@ -24,6 +24,7 @@ See `docs/engine.md` for the design and the measurements behind it. In short:
   batch neighbours (tested bit for bit).
 """
 
+import dataclasses
 import functools
 
 import equinox as eqx
@@ -33,7 +34,7 @@ import numpy as np
 from jax import lax
 
 from .._custom_types import Array, Float, Int
-from .._integrate import check_count, check_tolerance
+from .._integrate import _period_and_piece, check_count, check_tolerance
 from .._status import Status
 from . import _method
 from ._trig import with_fast_trig
@@ -60,6 +61,10 @@ class Sections(eqx.Module):
     num_accepted_steps: Int[Array, " batch"]
     num_rejected_steps: Int[Array, " batch"]
     num_events: Int[Array, " batch"]
+    # Lyapunov exponents (descending) and their block spread, `(batch, n)`; None unless
+    # `lyapunov=True`.
+    exponents: Float[Array, "batch state"] | None = None
+    spread: Float[Array, "batch state"] | None = None
 
     @property
     def num_steps(self):
@@ -74,7 +79,10 @@ class _Lanes(eqx.Module):
     member: Int[Array, " lanes"]
     t: Float[Array, " lanes"]
     y: Float[Array, "lanes state"]
+    # Mesh period of the stiffness piece, and section periods completed since t0 (the same
+    # when t0 = 0).
     m: Int[Array, " lanes"]
+    j: Int[Array, " lanes"]
     piece: Int[Array, " lanes"]
     mode: Int[Array, "lanes ..."]
     h: Float[Array, " lanes"]
@@ -89,6 +97,19 @@ class _Lanes(eqx.Module):
     buf: Float[Array, "lanes slots state"]
     buf_idx: Int[Array, "lanes slots"]
     n_buf: Int[Array, " lanes"]
+    # Tangent mode only (None otherwise): the tangents of (t, y, h) along the n basis vectors
+    # of the tangent space (columns of `dy`), re-orthonormalised every mesh period, and the
+    # accumulated logs of the growth factors (total and per block).
+    dt: Float[Array, "lanes state"] | None = None
+    dy: Float[Array, "lanes state state"] | None = None
+    dh: Float[Array, "lanes state"] | None = None
+    lsum: Float[Array, "lanes state"] | None = None
+    lblk: Float[Array, "lanes blocks state"] | None = None
+
+
+# The per-member state kept between two runs of the engine (`_run_core(start=...)`).
+_KEEP = ("t", "y", "m", "j", "piece", "mode", "h", "h_save", "pending", "status", "n_acc", "n_rej",
+         "n_ev")
 
 
 class _Config(eqx.Module):
@@ -99,6 +120,11 @@ class _Config(eqx.Module):
     every: int = eqx.field(static=True)
     lanes: int = eqx.field(static=True)
     fast_trig: bool = eqx.field(static=True)
+    # Tangent mode: Lyapunov exponents over `window` mesh periods from period `lyap_start`
+    # (traced), in `n_blocks` blocks of `block_size` periods; n_blocks = 0: no tangents.
+    window: int = eqx.field(static=True, default=0)
+    n_blocks: int = eqx.field(static=True, default=0)
+    block_size: int = eqx.field(static=True, default=0)
 
 
 def _model_fns(model_static, cfg):
@@ -234,7 +260,7 @@ def _locate(g_dg, a0, ga, b0, gb, n_iter):
     return th, b - a
 
 
-def _lane_step(cfg, model_static, n_transient, max_steps, leaves, s: _Lanes):
+def _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, s: _Lanes):
     """One fused step of one lane; returns the new lane state (a section point reached is put
     in the lane's next free slot).
 
@@ -253,7 +279,11 @@ def _lane_step(cfg, model_static, n_transient, max_steps, leaves, s: _Lanes):
     mf = s.m.astype(dtype)
     tp = mf * period
     ends = [tp + offsets[k + 1] for k in range(n_pieces - 1)] + [(mf + 1) * period]
-    t_end = _select(s.piece, ends)
+    t_piece = _select(s.piece, ends)
+    # The next section time t0 + (j + 1) T: with t0 = 0 bit-identical to the period end
+    # (m + 1) T, so both are landed on at once.
+    t_sec = t0 + (s.j + 1).astype(dtype) * period
+    t_end = jnp.minimum(t_piece, t_sec)
     remaining = t_end - s.t
     pending = s.pending >= 0
     h_free = jnp.where(pending, s.h, sg(s.h))
@@ -414,9 +444,9 @@ def _lane_step(cfg, model_static, n_transient, max_steps, leaves, s: _Lanes):
     # Materialise the step's decisions once: each output field of the lane is its own fusion,
     # and XLA would otherwise recompute the whole decision chain in every one of them
     # (measured: ~15 copies, 1.7 us per lane-iteration instead of ~0.2).
-    accept, event, shorten, theta_e, j_star, event_ok, factor, clip, h, t_end = (
+    accept, event, shorten, theta_e, j_star, event_ok, factor, clip, h, t_end, t_piece, t_sec = (
         _materialize((accept, event, shorten, theta_e, j_star, event_ok, factor,
-                                  clip, h, t_end)))
+                      clip, h, t_end, t_piece, t_sec)))
     # A step whose located switch is preceded by another condition's is redone shorter.
     accept = accept & ~shorten
     event = event & ~shorten
@@ -444,20 +474,26 @@ def _lane_step(cfg, model_static, n_transient, max_steps, leaves, s: _Lanes):
             mask_e = jnp.stack([j_star == k for k in range(n_ev)])
             mode = jnp.where(accept & event, model.next_mode(mode, mask_e), mode)
     # Breakpoints, periods, sections.
+    hit_piece = landed & (t_piece <= t_sec)
+    hit_sec = landed & (t_sec <= t_piece)
     piece_n = s.piece + 1
     wrap = piece_n >= n_pieces
     m_n = jnp.where(wrap, s.m + 1, s.m)
     piece_n = jnp.where(wrap, 0, piece_n).astype(jnp.int32)
     if n_ev > 0:
         entered = model.enter_piece(t_new, y_new, mode, piece_n, m_n.astype(dtype) * period)
-        mode = jnp.where(landed, entered, mode)
+        mode = jnp.where(hit_piece, entered, mode)
     mode = mode.astype(s.mode.dtype)
-    piece_new = jnp.where(landed, piece_n, s.piece)
-    m_new = jnp.where(landed, m_n, s.m)
-    on_section = landed & wrap & (m_n % cfg.every == 0)
-    rec = m_n // cfg.every - n_transient
+    piece_new = jnp.where(hit_piece, piece_n, s.piece)
+    m_new = jnp.where(hit_piece, m_n, s.m)
+    j_n = s.j + 1
+    j_new = jnp.where(hit_sec, j_n, s.j)
+    on_section = hit_sec & (j_n % cfg.every == 0)
+    rec = j_n // cfg.every - n_transient
     record = on_section & (rec >= 0) & (rec < cfg.n_record)
-    finished = record & (rec == cfg.n_record - 1)
+    # The member is done on landing at the end of mesh period `stop` (the last section point,
+    # or the end of the Lyapunov window, or the end of a first stage).
+    finished = hit_sec & (j_n == stop)
     # Step sizes (proposals carry no tangent; a re-step onto a located switch does).
     h_plain = factor * sg(h)
     h_plain = jnp.where(landed, jnp.maximum(h_plain, sg(h_free)), h_plain)
@@ -488,27 +524,74 @@ def _lane_step(cfg, model_static, n_transient, max_steps, leaves, s: _Lanes):
     buf = jnp.where(slot[:, None], y_new[None, :], s.buf)
     buf_idx = jnp.where(slot, rec, s.buf_idx).astype(jnp.int32)
     n_buf = s.n_buf + record.astype(jnp.int32)
-    new = _Lanes(s.member, t_new, y_new, m_new.astype(jnp.int32), piece_new.astype(jnp.int32),
+    new = _Lanes(s.member, t_new, y_new, m_new.astype(jnp.int32), j_new.astype(jnp.int32),
+                 piece_new.astype(jnp.int32),
                  mode, h_next, h_save, pending_new, status.astype(jnp.int32), n_acc, n_rej,
-                 n_evt, done, buf, buf_idx, n_buf)
+                 n_evt, done, buf, buf_idx, n_buf, s.dt, s.dy, s.dh, s.lsum, s.lblk)
     # Lanes that are done keep their state.
     return jax.tree_util.tree_map(lambda old, nw: jnp.where(s.done, old, nw), s, new)
 
 
-def _lane_init(cfg, model_static, leaves, member, y0):
+def _orthonormalize(dy):
+    """Modified Gram-Schmidt on the columns of a small `(n, n)` matrix, unrolled: the
+    orthonormal columns and the logs of the diagonal of R."""
+    n = dy.shape[-1]
+    cols = [dy[:, c] for c in range(n)]
+    qs, logs = [], []
+    for c in range(n):
+        v = cols[c]
+        for q in qs:
+            v = v - _method.sum_over(q * v) * q
+        r = jnp.sqrt(_method.sum_over(v * v))
+        qs.append(v / jnp.where(r > 0, r, 1.0))
+        logs.append(jnp.log(r))
+    return jnp.stack(qs, axis=-1), jnp.stack(logs)
+
+
+def _lane_step_tangent(cfg, model_static, t0, n_transient, stop, max_steps, lyap_start, leaves,
+                       s: _Lanes):
+    """`_lane_step` with the tangents of (t, y, h) along the lane's n basis vectors carried
+    through (forward mode, the same primal operations), re-orthonormalised at the end of every
+    mesh period of the Lyapunov window, whose growth logs are accumulated."""
+
+    def prim(t, y, h):
+        q = eqx.tree_at(lambda z: (z.t, z.y, z.h), s, (t, y, h))
+        out = _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, q)
+        return (out.t, out.y, out.h), out
+
+    _, lin, new_full = jax.linearize(prim, s.t, s.y, s.h, has_aux=True)
+    dt, dy, dh = jax.vmap(lin, in_axes=(0, 1, 0), out_axes=(0, 1, 0))(s.dt, s.dy, s.dh)
+    # A completed mesh period (the period counter moved on): inside the window, Gram-Schmidt
+    # and the logs of the growth factors.
+    k = s.j - lyap_start
+    qr_now = (new_full.j != s.j) & (k >= 0) & (k < cfg.window) & ~s.done
+    q, logs = _orthonormalize(dy)
+    dy = jnp.where(qr_now, q, dy)
+    lsum = jnp.where(qr_now, s.lsum + logs, s.lsum)
+    blk = k // cfg.block_size
+    in_blk = qr_now & (blk < cfg.n_blocks)
+    lblk = jnp.stack([jnp.where(in_blk & (blk == b), s.lblk[b] + logs, s.lblk[b])
+                      for b in range(cfg.n_blocks)])
+    return eqx.tree_at(lambda z: (z.dt, z.dy, z.dh, z.lsum, z.lblk), new_full,
+                       (dt, dy, dh, lsum, lblk))
+
+
+def _lane_init(cfg, model_static, t0, leaves, member, y0):
     model = eqx.combine(leaves, model_static)
     vf, _ = _model_fns(model_static, cfg)
     dtype = y0.dtype
-    t0 = jnp.zeros((), dtype)
+    t0 = jnp.asarray(t0, dtype)
     mode0 = model.initial_mode(t0, y0)
-    piece0 = jnp.zeros((), jnp.int32)
+    m0, piece0 = _period_and_piece(model, t0)
+    tp = m0 * model.period
 
     def f(t, y):
-        return vf(leaves, t, y, mode0, piece0, t0)
+        return vf(leaves, t, y, mode0, piece0, tp)
 
     h0 = _initial_step(cfg, f, t0, y0)
     z = jnp.zeros((), jnp.int32)
-    return _Lanes(member, t0, y0, z, piece0, jnp.asarray(mode0, jnp.int32), h0, h0,
+    return _Lanes(member, t0, y0, m0.astype(jnp.int32), z, piece0,
+                  jnp.asarray(mode0, jnp.int32), h0, h0,
                   jnp.full((), -1, jnp.int32), z, z, z, z, jnp.zeros((), bool),
                   jnp.zeros((_BUF_SLOTS,) + y0.shape, dtype),
                   jnp.full((_BUF_SLOTS,), cfg.n_record, jnp.int32), z)
@@ -521,35 +604,69 @@ def _where_lanes(mask, a, b):
     return jax.tree_util.tree_map(sel, a, b)
 
 
-def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_steps):
+def _tangent_init(cfg, n_state, dtype):
+    """The tangent fields of a fresh lane: the identity basis, zero logs."""
+    if cfg.n_blocks == 0:
+        return dict(dt=None, dy=None, dh=None, lsum=None, lblk=None)
+    z = jnp.zeros((n_state,), dtype)
+    return dict(dt=z, dy=jnp.eye(n_state, dtype=dtype), dh=z, lsum=z,
+                lblk=jnp.zeros((cfg.n_blocks, n_state), dtype))
+
+
+def _run_core(cfg: _Config, model_static, batched_leaves, y0, t0, n_transient, stop, max_steps,
+              lyap_start, start=None):
+    """The engine on one device. `stop` (traced): the mesh period at whose end a member is
+    done; `lyap_start` (traced): the first period of the Lyapunov window (tangent mode);
+    `start`: optional per-member lane state (`_KEEP` fields, `(batch, ...)`) to continue from
+    instead of starting at t = 0 (a second stage). Returns `(Sections, final)` with `final`
+    the per-member `_KEEP` state at the end."""
     n_batch, n_state = y0.shape
     n_lanes = cfg.lanes
     dtype = y0.dtype
     R = cfg.n_record
+    tangent = cfg.n_blocks > 0
 
-    def gather(member):
+    def gather(tree, member):
         idx = jnp.minimum(member, n_batch - 1)
-        return jax.tree_util.tree_map(lambda a: a[idx], batched_leaves)
+        return jax.tree_util.tree_map(lambda a: a[idx], tree)
+
+    def fresh_lanes(lane_leaves, member):
+        if start is None:
+            lanes = jax.vmap(functools.partial(_lane_init, cfg, model_static, t0))(
+                lane_leaves, member, gather(y0, member))
+        else:
+            kept = gather(start, member)
+            zeros = jnp.zeros((n_lanes,), jnp.int32)
+            lanes = _Lanes(member=member, done=jnp.zeros((n_lanes,), bool),
+                           buf=jnp.zeros((n_lanes, _BUF_SLOTS, n_state), dtype),
+                           buf_idx=jnp.full((n_lanes, _BUF_SLOTS), R, jnp.int32), n_buf=zeros,
+                           **kept)
+        tan = jax.vmap(lambda _: _tangent_init(cfg, n_state, dtype))(member)
+        return eqx.tree_at(lambda q: (q.dt, q.dy, q.dh, q.lsum, q.lblk), lanes,
+                           (tan["dt"], tan["dy"], tan["dh"], tan["lsum"], tan["lblk"]),
+                           is_leaf=lambda x: x is None)
 
     init_member = jnp.full((n_lanes,), n_batch, jnp.int32)
-    lane_leaves = gather(init_member)
-    lanes = jax.vmap(functools.partial(_lane_init, cfg, model_static))(
-        lane_leaves, init_member, y0[jnp.minimum(init_member, n_batch - 1)])
+    lane_leaves = gather(batched_leaves, init_member)
+    lanes = fresh_lanes(lane_leaves, init_member)
     lanes = eqx.tree_at(lambda q: q.done, lanes, jnp.ones((n_lanes,), bool))
     pts = jnp.full((n_batch, R, n_state), jnp.nan, dtype)
-    zeros_b = jnp.zeros((n_batch,), jnp.int32)
-    out = (zeros_b, zeros_b, zeros_b, zeros_b)  # status, accepted, rejected, events
+    keep = {k: jnp.zeros((n_batch,) + getattr(lanes, k).shape[1:], getattr(lanes, k).dtype)
+            for k in _KEEP}
+    if tangent:
+        keep["lsum"] = jnp.zeros((n_batch, n_state), dtype)
+        keep["lblk"] = jnp.zeros((n_batch, cfg.n_blocks, n_state), dtype)
 
-    def write_out(lanes, out):
-        status, acc, rej, ev = out
+    def write_out(lanes, keep):
         idx = jnp.where(lanes.done, lanes.member, n_batch)
-        return (status.at[idx].set(lanes.status, mode="drop"),
-                acc.at[idx].set(lanes.n_acc, mode="drop"),
-                rej.at[idx].set(lanes.n_rej, mode="drop"),
-                ev.at[idx].set(lanes.n_ev, mode="drop"))
+        return {k: v.at[idx].set(getattr(lanes, k), mode="drop") for k, v in keep.items()}
 
-    step = jax.vmap(functools.partial(_lane_step, cfg, model_static, n_transient,
-                                        max_steps))
+    if tangent:
+        step = jax.vmap(functools.partial(_lane_step_tangent, cfg, model_static, t0,
+                                          n_transient, stop, max_steps, lyap_start))
+    else:
+        step = jax.vmap(functools.partial(_lane_step, cfg, model_static, t0, n_transient,
+                                          stop, max_steps))
 
     def flush(lanes, pts):
         idx = jnp.where(lanes.buf_idx < R, lanes.member[:, None], n_batch)
@@ -573,34 +690,36 @@ def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_transient, max_s
         return jnp.any(~lanes.done) | (ptr < n_batch)
 
     def outer_body(carry):
-        lanes, lane_leaves, pts, ptr, out = carry
+        lanes, lane_leaves, pts, ptr, keep = carry
         lanes, pts = flush(lanes, pts)
-        out = write_out(lanes, out)
+        keep = write_out(lanes, keep)
         free = lanes.done
         cand = ptr + jnp.cumsum(free.astype(jnp.int32), dtype=jnp.int32) - 1
         refill = free & (cand < n_batch)
         member = jnp.where(refill, cand, lanes.member).astype(jnp.int32)
         ptr = ptr + jnp.sum(refill.astype(jnp.int32), dtype=jnp.int32)
-        new_leaves = gather(member)
+        new_leaves = gather(batched_leaves, member)
         lane_leaves = _where_lanes(refill, new_leaves, lane_leaves)
-        fresh = jax.vmap(functools.partial(_lane_init, cfg, model_static))(
-            lane_leaves, member, y0[jnp.minimum(member, n_batch - 1)])
-        lanes = _where_lanes(refill, fresh, lanes)
-        # With no transient the first point is the initial state.
-        idx = jnp.where(refill & (n_transient == 0), member, n_batch)
-        pts = pts.at[idx, 0].set(lanes.y, mode="drop")
-        if R == 1:
-            lanes = eqx.tree_at(lambda q: q.done, lanes, lanes.done | (refill & (n_transient == 0)))
+        lanes = _where_lanes(refill, fresh_lanes(lane_leaves, member), lanes)
+        if start is None:
+            # With no transient the first point is the initial state.
+            idx = jnp.where(refill & (n_transient == 0), member, n_batch)
+            pts = pts.at[idx, 0].set(lanes.y, mode="drop")
+        # A member already at its last period (no transient, one point) is done at once.
+        # (Or one that failed in a first stage.)
+        already = refill & ((lanes.j == stop) | (lanes.status != Status.SUCCESS))
+        lanes = eqx.tree_at(lambda q: q.done, lanes, lanes.done | already)
         lanes, lane_leaves, pts, ptr = lax.while_loop(
             inner_cond, inner_body, (lanes, lane_leaves, pts, ptr))
-        return lanes, lane_leaves, pts, ptr, out
+        return lanes, lane_leaves, pts, ptr, keep
 
-    carry = (lanes, lane_leaves, pts, jnp.zeros((), jnp.int32), out)
-    lanes, lane_leaves, pts, ptr, out = lax.while_loop(outer_cond, outer_body, carry)
+    carry = (lanes, lane_leaves, pts, jnp.zeros((), jnp.int32), keep)
+    lanes, lane_leaves, pts, ptr, keep = lax.while_loop(outer_cond, outer_body, carry)
     lanes, pts = flush(lanes, pts)
-    status, acc, rej, ev = write_out(lanes, out)
+    keep = write_out(lanes, keep)
+    status = keep["status"]
     pts = jnp.where((status == Status.SUCCESS)[:, None, None], pts, jnp.nan)
-    return Sections(pts, status, acc, rej, ev)
+    return Sections(pts, status, keep["n_acc"], keep["n_rej"], keep["n_ev"]), keep
 
 
 _run = jax.jit(_run_core, static_argnums=(0, 1))
@@ -615,14 +734,86 @@ def _sharded_runner(cfg, model_static, devices):
                          devices=devices)
 
     @jax.jit
-    def run(leaves, y0, n_transient, max_steps):
-        def local(lv, y):
-            return _run_core(cfg, model_static, lv, y, n_transient, max_steps)
+    def run(leaves, y0, t0, n_transient, stop, max_steps, lyap_start, start):
+        def local(lv, y, st):
+            return _run_core(cfg, model_static, lv, y, t0, n_transient, stop, max_steps,
+                             lyap_start, st)
 
-        return jax.shard_map(local, mesh=mesh, in_specs=(P("b"), P("b")), out_specs=P("b"),
-                             check_vma=False)(leaves, y0)
+        return jax.shard_map(local, mesh=mesh, in_specs=(P("b"), P("b"), P("b")),
+                             out_specs=P("b"), check_vma=False)(leaves, y0, start)
 
     return run
+
+
+def _is_traced(*trees):
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(trees))
+
+
+def _execute(cfg, static, leaves, y0, scalars, start, devices, period):
+    """Queue the members (longest simulated time first, interleaved across devices), run one
+    stage of the engine, and return `(Sections, final)` in the members' original order."""
+    n_batch = y0.shape[0]
+    n_dev = len(devices)
+    # The queue runs longest-expected first (the longest simulated time, n periods of T), so
+    # that the last members to finish are short ones and the lanes stay busy; members are then
+    # interleaved across devices (queue position q on device q mod D), padded with copies of
+    # the last. The order changes no member's result (each lane is independent).
+    if isinstance(period, jax.core.Tracer):
+        queue = np.arange(n_batch)
+    else:
+        queue = np.argsort(-np.asarray(period, float).reshape(n_batch), kind="stable")
+    padded = -(-n_batch // n_dev) * n_dev
+    slots = np.concatenate([np.arange(d, padded, n_dev) for d in range(n_dev)])
+    take = queue[np.minimum(slots, n_batch - 1)]
+    valid = slots < n_batch
+    inverse = np.empty(n_batch, int)
+    inverse[take[valid]] = np.nonzero(valid)[0]
+
+    def permute(tree):
+        return jax.tree_util.tree_map(lambda a: a[take], tree)
+
+    def unpermute(out):
+        return jax.tree_util.tree_map(lambda a: jnp.asarray(a[inverse]), out)
+
+    leaves_q, y0_q, start_q = permute(leaves), y0[take], permute(start)
+    if n_dev == 1:
+        return unpermute(_run(cfg, static, leaves_q, y0_q, *scalars, start_q))
+    if _is_traced(y0, leaves, start):
+        # Under a transformation (jit, jvp): one sharded program.
+        return unpermute(_sharded_runner(cfg, static, devices)(leaves_q, y0_q, *scalars,
+                                                               start_q))
+    # Concrete inputs: one asynchronous call per device, which run concurrently (measured: a
+    # shard_map over two CPU host devices ran the two engines one after the other).
+    block = padded // n_dev
+    outs = []
+    for d, dev in enumerate(devices):
+        part = slice(d * block, (d + 1) * block)
+
+        def put(tree, part=part, dev=dev):
+            return jax.device_put(jax.tree_util.tree_map(lambda a: a[part], tree), dev)
+
+        outs.append(_run(cfg, static, put(leaves_q), put(y0_q), *jax.device_put(scalars, dev),
+                         put(start_q)))
+    out = jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *outs)
+    return unpermute(out)
+
+
+def _exponents(final, cfg, period, status):
+    """Exponents (descending) and block spread from the accumulated logs, as
+    `gearjax.lyapunov_spectrum` computes them from its per-period logs."""
+    tau = jnp.reshape(period, (-1, 1))
+    exps = final["lsum"] / (cfg.window * tau)
+    nb = cfg.n_blocks
+    if nb >= 2:
+        blocks = final["lblk"] / (cfg.block_size * tau[:, None])
+        spread = jnp.std(blocks, axis=1, ddof=1) / np.sqrt(nb)
+    else:
+        spread = jnp.full_like(exps, jnp.nan)
+    order = jnp.argsort(-exps, axis=1)
+    exps = jnp.take_along_axis(exps, order, axis=1)
+    spread = jnp.take_along_axis(spread, order, axis=1)
+    ok = (status == Status.SUCCESS)[:, None]
+    return jnp.where(ok, exps, jnp.nan), jnp.where(ok, spread, jnp.nan)
 
 
 def _default_max_steps(n_transient, n_record, every):
@@ -632,16 +823,18 @@ def _default_max_steps(n_transient, n_record, every):
 def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1, solver=None,
                  rtol: float = 1e-9, atol: float = 1e-9, max_steps: int | None = None,
                  lanes: int = 128, fast_trig: bool = True, newton_iterations: int = 2,
-                 devices=None) -> Sections:
+                 devices=None, t0=0.0, lyapunov: bool = False, n_blocks: int = 10) -> Sections:
     r"""Stroboscopic Poincaré sections of a batch of models by the lean lane engine.
 
     **Arguments:**
 
     - `models`: a gearjax model whose array fields all carry a leading batch axis (as
       `gearjax.sweep` builds them with `eqx.tree_at`; see `batch_models`).
-    - `y0`: initial states at $t = 0$, `(batch, n)`.
+    - `y0`: initial states at $t = t_0$, `(batch, n)`.
     - `n_transient`, `n_record`, `every`: as `gearjax.poincare`: the points are the states at
-      $t = (n_{transient} + i)\,p\,T$, $i = 0..n_{record} - 1$, $p$ = `every`.
+      $t = t_0 + (n_{transient} + i)\,p\,T$, $i = 0..n_{record} - 1$, $p$ = `every`.
+    - `t0`: the initial time, the same for all members (a section time that is not a
+      stiffness breakpoint is stepped onto as one more breakpoint).
     - `solver`: a diffrax Runge-Kutta solver whose tableau is used (default `diffrax.Tsit5()`).
     - `rtol`, `atol`: tolerances of the step-size controller (max norm).
     - `max_steps`: step budget per member (accepted + rejected); default
@@ -654,10 +847,17 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     - `devices`: devices to run on, one engine (with `lanes` lanes) per device, members
       interleaved across them; default: the default device only. (On CPU, several host
       devices need `--xla_force_host_platform_device_count` before JAX starts.)
+    - `lyapunov`: also the Lyapunov spectrum over the `n_record * every` mesh periods from the
+      first point, with the block spread over `n_blocks` blocks (as `gearjax.sweep`): the
+      transient runs without tangents, then a second stage continues every member from its
+      exact state (time, step size, contact mode) with the tangents of the step (forward
+      mode, events included) in the lanes and Gram-Schmidt every mesh period. The points are
+      those of the plain run.
 
     **Returns:** `Sections` with `ys` `(batch, n_record, n)` (NaN for failed members),
     `status` (`gearjax.Status`), and the counters `num_accepted_steps`, `num_rejected_steps`
-    (a switch re-stepped onto counts one rejected step), `num_events`.
+    (a switch re-stepped onto counts one rejected step), `num_events`; with `lyapunov`,
+    `exponents` and `spread` `(batch, n)` (NaN for failed members).
     """
     import diffrax
 
@@ -698,44 +898,36 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     lanes = min(int(lanes), 1 << max(per_device - 1, 1).bit_length())
     cfg = _Config(method, float(rtol), float(atol), int(n_record), int(every),
                   max(lanes, 2), bool(fast_trig))
-    # n_transient and max_steps are traced: changing them does not recompile.
+    # n_transient, the stop periods and max_steps are traced: changing them does not
+    # recompile.
     n_tr = jnp.asarray(n_transient, jnp.int32)
     budget = jnp.asarray(max_steps, jnp.int32)
-    # The queue runs longest-expected first (the longest simulated time, n periods of T), so
-    # that the last members to finish are short ones and the lanes stay busy; members are then
-    # interleaved across devices (queue position q on device q mod D), padded with copies of
-    # the last. The order changes no member's result (each lane is independent).
     period = models.period
-    if isinstance(period, jax.core.Tracer):
-        queue = np.arange(n_batch)
-    else:
-        queue = np.argsort(-np.asarray(period, float).reshape(n_batch), kind="stable")
-    padded = -(-n_batch // n_dev) * n_dev
-    slots = np.concatenate([np.arange(d, padded, n_dev) for d in range(n_dev)])
-    take = queue[np.minimum(slots, n_batch - 1)]
-    valid = slots < n_batch
-    inverse = np.empty(n_batch, int)
-    inverse[take[valid]] = np.nonzero(valid)[0]
-    leaves_q = jax.tree_util.tree_map(lambda a: a[take], leaves)
-    if n_dev == 1:
-        out = _run(cfg, static, leaves_q, y0[take], n_tr, budget)
-        return jax.tree_util.tree_map(lambda a: a[inverse], out)
-    if isinstance(y0, jax.core.Tracer) or any(
-            isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(leaves)):
-        # Under a transformation (jit, jvp): one sharded program.
-        out = _sharded_runner(cfg, static, devices)(leaves_q, y0[take], n_tr, budget)
-        return jax.tree_util.tree_map(lambda a: a[inverse], out)
-    # Concrete inputs: one asynchronous call per device, which run concurrently (measured: a
-    # shard_map over two CPU host devices ran the two engines one after the other).
-    block = padded // n_dev
-    outs = []
-    for d, dev in enumerate(devices):
-        part = slice(d * block, (d + 1) * block)
-        lv = jax.device_put(jax.tree_util.tree_map(lambda a: a[part], leaves_q), dev)
-        outs.append(_run(cfg, static, lv, jax.device_put(y0[take][part], dev),
-                         jax.device_put(n_tr, dev), jax.device_put(budget, dev)))
-    out = jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *outs)
-    return jax.tree_util.tree_map(lambda a: jnp.asarray(a[inverse]), out)
+    z = jnp.zeros((), jnp.int32)
+    t0 = jnp.asarray(t0, y0.dtype)
+    if not lyapunov:
+        stop = jnp.asarray((n_transient + n_record - 1) * every, jnp.int32)
+        sec, _ = _execute(cfg, static, leaves, y0, (t0, n_tr, stop, budget, z), None, devices,
+                          period)
+        return sec
+    check_count("n_blocks", n_blocks)
+    window = int(n_record) * int(every)
+    nb = min(int(n_blocks), window)
+    cfg1 = dataclasses.replace(cfg, n_record=1)
+    first, kept = _execute(cfg1, static, leaves, y0, (
+        t0, n_tr, jnp.asarray(n_transient * every, jnp.int32), budget, z), None, devices, period)
+    cfg2 = _Config(method, float(rtol), float(atol), int(n_record), int(every), cfg.lanes,
+                   bool(fast_trig), window, nb, window // nb)
+    stop = jnp.asarray((n_transient + n_record) * every, jnp.int32)
+    start = {k: kept[k] for k in _KEEP}
+    sec, final = _execute(cfg2, static, leaves, y0, (
+        t0, n_tr, stop, budget, jnp.asarray(n_transient * every, jnp.int32)), start, devices,
+        period)
+    ys = sec.ys.at[:, 0].set(first.ys[:, 0])
+    ys = jnp.where((sec.status == Status.SUCCESS)[:, None, None], ys, jnp.nan)
+    exps, spread = _exponents(final, cfg2, period, sec.status)
+    return Sections(ys, sec.status, sec.num_accepted_steps, sec.num_rejected_steps,
+                    sec.num_events, exps, spread)
 
 
 def batch_models(model, params: dict, n: int | None = None):

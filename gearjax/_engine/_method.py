@@ -131,6 +131,14 @@ def max_over(x):
     return acc
 
 
+def sum_over(x):
+    """The sum over a small static vector, unrolled (no reduction: keeps XLA's fusions)."""
+    acc = x[0]
+    for i in range(1, x.shape[0]):
+        acc = acc + x[i]
+    return acc
+
+
 def all_finite(x):
     """`jnp.all(jnp.isfinite(x))` for a small static vector, unrolled."""
     acc = jnp.isfinite(x[0])

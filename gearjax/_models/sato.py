@@ -110,11 +110,12 @@ class SatoModel(AbstractGearModel):
                                         self.t_double)
 
     def initial_mode(self, t, y):
-        del t
         if not self.exact:
             return jnp.zeros((), jnp.int32)
         band = 1e-9 * (1.0 + jnp.abs(self.eta))
-        return _contact.region_of(y[0], y[1], self.eta, band)
+        # At rest on a flank the acceleration decides (no backlash force on the boundary).
+        a = self.forcing(jnp.asarray(t, jnp.result_type(y))) - 2 * self.zeta * y[1]
+        return _contact.region_of(y[0], y[1], self.eta, band, a)
 
     def segment_vector_field(self, t, y, mode, piece, t_period):
         x, v = y[0], y[1]
