@@ -37,10 +37,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, Float, Int
-from ._integrate import _as_state, _check_state, make_config, poincare_points
-from ._lyapunov import LyapunovResult, _gear_run, _period_step, default_gear_solver
+from ._integrate import check_count
+from ._lyapunov import LyapunovResult
 from ._models._base import AbstractGearModel
 from ._status import Status
+from .plot import symbol
 
 
 class Regime(enum.IntEnum):
@@ -266,170 +267,63 @@ class RegimeMap(eqx.Module):
     names: tuple = eqx.field(static=True)
 
 
-def product_grid(**axes) -> dict:
-    """Flattened outer-product grid: `product_grid(nu=a, B=b)` gives `{"nu": (len(a)·len(b),),
-    "B": ...}` with the first axis varying slowest (`indexing="ij"`)."""
-    arrays = [jnp.asarray(v) for v in axes.values()]
-    mesh = jnp.meshgrid(*arrays, indexing="ij")
-    return {k: m.reshape(-1) for k, m in zip(axes, mesh)}
-
-
-def _regime_member(model, cfg, y0, n_transient, n_record, n_lyap, n_blocks, t0):
-    """Poincaré points at periods n_transient .. n_transient + n_record - 1 and, from the end of
-    the transient, the spectrum over n_lyap periods (the two share the integration)."""
-    dtype = y0.dtype
-    if n_lyap == 0:
-        sec = poincare_points(model, cfg, y0, n_transient, n_record, 1, t0)
-        nan2 = jnp.full((2,), jnp.nan, dtype)
-        return sec.ys, nan2, nan2, sec.status
-    result, ys, (y, mode, _, status, _) = _gear_run(model, cfg, y0, n_transient, n_lyap, n_blocks,
-                                                 t0)
-    if n_record > n_lyap:
-        period = model.period
-        t_start = jnp.asarray(t0, dtype) + jnp.asarray(n_transient + n_lyap).astype(dtype) * period
-
-        def body(c, i):
-            y, mode, status = c
-            y1, mode1, status1 = _period_step(model, cfg, t_start + i * period, y, mode, status)
-            return (y1, mode1, status1), y
-
-        (_, _, status), extra = jax.lax.scan(
-            body, (y, mode, status), jnp.arange(n_record - n_lyap).astype(dtype)
-        )
-        ys = jnp.concatenate([ys, extra], axis=0)
-        exps = jnp.where(status == Status.SUCCESS, result.exponents, jnp.nan)
-        return ys, exps, result.spread, status
-    return ys[:n_record], result.exponents, result.spread, result.status
-
-
-@eqx.filter_jit
-def _regime_batch(model, values, y0s, cfg, n_transient, n_record, n_lyap, n_blocks, t0,
-                  batch_size):
-    names = tuple(values)
-
-    def one(xs):
-        vals, y0 = xs
-        member = eqx.tree_at(lambda m: tuple(getattr(m, k) for k in names), model,
-                             tuple(vals[k] for k in names))
-        return _regime_member(member, cfg, y0, n_transient, n_record, n_lyap, n_blocks, t0)
-
-    return jax.lax.map(one, (values, y0s), batch_size=batch_size)
-
-
-_SYMBOLS = {
-    "zeta": r"$\zeta$",
-    "nu": r"$\nu$",
-    "B": r"$B$",
-    "B0": r"$B_0$",
-    "eta": r"$\eta$",
-    "theta": r"$\theta$",
-    "contact_ratio": r"$\varepsilon$",
-    "k0": r"$k_0$",
-    "smoothing": r"$\delta$",
-}
-
-
 def regime_map(model: AbstractGearModel, grid: dict, y0, n_transient: int, n_record: int,
                n_lyap_periods: int, *, t0: float = 0.0, rtol=1e-10, atol=1e-10, solver=None,
-               n_blocks: int = 10, batch_size: int = 64, max_steps: int = 100_000,
-               max_segments=None, refine_events=True, max_period: int = 16,
+               n_blocks: int = 10, max_steps: int | None = None, chunk_size: int | None = None,
+               devices=None, checkpoint=None, progress: bool = False, max_period: int = 16,
                tol: float = 1e-6, chaos_threshold=None, n_sigma: float = 3.0,
                lambda_floor: float = 1e-3) -> RegimeMap:
     r"""Classify the response over a grid of model parameters (Poincaré section + Lyapunov).
 
-    For every member the transient of `n_transient` mesh periods is integrated without
-    tangents; then `n_lyap_periods` periods with tangents give the spectrum (as in
-    `lyapunov_spectrum`) and, at the same time, the Poincaré points
-    $y(t_0 + (n_{transient} + i)T)$, $i < n_{record}$ (extended without tangents when
-    `n_record > n_lyap_periods`; the points equal those of `gearjax.poincare` with the same
-    options). With `n_lyap_periods = 0` no exponents are computed and `classify` uses the
-    points only. Members run in chunks of `batch_size` (`jax.lax.map`), each chunk vmapped:
-    a vmapped adaptive solve runs until its slowest member ends, so chunks limit the waste.
-    Failures are values (`status`, code `Regime.FAILED`), never exceptions.
+    A view over `gearjax.sweep` (lane engine): every member's transient of `n_transient` mesh
+    periods runs without tangents, then the Poincaré points
+    $y(t_0 + (n_{transient} + i)T)$, $i < n_{record}$, and, over `n_lyap_periods` periods from
+    the first point, the Lyapunov spectrum (tangents in the lanes, Gram-Schmidt every period,
+    as in `lyapunov_spectrum`) on the same trajectory; `classify` then names each member's
+    regime. With `n_lyap_periods = 0` no exponents are computed and `classify` uses the points
+    only. Failures are values (`status`, code `Regime.FAILED`), never exceptions.
 
     **Arguments:**
 
     - `model`: the base model; the grid overrides some of its array fields.
-    - `grid`: field name → 1-D array of values, all of equal length (e.g. `product_grid`).
+    - `grid`: field name → 1-D array of values, all of equal length (e.g. `gearjax.grid`).
     - `y0`: initial state `(2,)`, or one per member `(batch, 2)`.
     - `n_transient`, `n_record`, `n_lyap_periods`: periods (>= 0, >= 2·`max_period`, >= 0).
-    - `solver`, `rtol`, `atol`, `max_steps`, `max_segments`, `refine_events`: integration,
-      as in `lyapunov_spectrum` (default solver Tsit5).
+    - `solver`, `rtol`, `atol`, `max_steps`, `chunk_size`, `devices`, `checkpoint`,
+      `progress`: as `gearjax.sweep` (default solver Tsit5).
     - `n_blocks`: blocks of the convergence estimate.
-    - `batch_size`: members per vmapped chunk.
     - `max_period`, `tol`, `chaos_threshold`, `n_sigma`, `lambda_floor`: see `classify`.
 
     **Returns:** a `RegimeMap`.
     """
+    from ._sweep import sweep
+
     if not isinstance(model, AbstractGearModel):
         raise ValueError(f"model = {model!r} is not a gearjax model (AbstractGearModel)")
     if not isinstance(grid, dict) or not grid:
         raise ValueError(f"grid must be a non-empty dict name -> 1-D array; got {grid!r}")
-    values = {}
-    for name, val in grid.items():
-        field = getattr(model, name, None)
-        if not isinstance(name, str) or not isinstance(field, jax.Array):
-            raise ValueError(
-                f"grid key {name!r} is not an array field of {type(model).__name__}; allowed: "
-                "its array fields (e.g. zeta, nu, B, B0, eta, theta)"
-            )
-        arr = np.asarray(val, dtype=float)
-        if arr.ndim != 1 or arr.size < 1 or not np.all(np.isfinite(arr)):
-            raise ValueError(
-                f"grid[{name!r}] must be a non-empty finite 1-D array; got shape {arr.shape}"
-            )
-        values[name] = jnp.asarray(arr, field.dtype)
-    sizes = {k: int(v.shape[0]) for k, v in values.items()}
-    if len(set(sizes.values())) != 1:
-        raise ValueError(f"grid arrays must have equal lengths; got {sizes}")
-    batch = next(iter(sizes.values()))
-    # Parameter ranges, checked once for the whole grid by the model's own checks.
-    batched = eqx.tree_at(lambda m: tuple(getattr(m, k) for k in values), model,
-                          tuple(values.values()))
-    check = getattr(batched, "__check_init__", None)
-    if check is not None:
-        check()
-    for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 2),
-                          ("n_lyap_periods", n_lyap_periods, 0), ("n_blocks", n_blocks, 1),
-                          ("batch_size", batch_size, 1)):
-        if isinstance(val, bool) or not (isinstance(val, (int, np.integer)) and val >= lo):
-            raise ValueError(f"{name} = {val!r} is out of range; allowed: integer >= {lo}")
-    if max_period > n_record // 2:
+    for name, val, lo in (("n_record", n_record, 2), ("n_lyap_periods", n_lyap_periods, 0)):
+        check_count(name, val, lo)
+    if not (isinstance(max_period, (int, np.integer)) and 1 <= max_period <= n_record // 2):
         raise ValueError(
             f"max_period = {max_period!r} is out of range; allowed: 1 <= max_period <= "
             f"n_record // 2 = {n_record // 2}"
         )
-    y0 = _as_state(y0)
-    if y0.shape == (2,):
-        _check_state(y0)
-        y0s = jnp.broadcast_to(y0, (batch, 2))
-    elif y0.shape == (batch, 2):
-        _check_state(y0)
-        y0s = y0
-    else:
-        raise ValueError(f"y0 must have shape (2,) or (batch, 2) = ({batch}, 2); got {y0.shape}")
-    cfg = make_config(default_gear_solver() if solver is None else solver, rtol, atol,
-                      max_steps, max_segments, refine_events)
-    # Pad to whole chunks (repeating the last member): `lax.map` would otherwise compile a
-    # second, remainder-sized copy of the whole integration.
-    size = int(min(batch_size, batch))
-    pad = -batch % size
-
-    def padded(a):
-        return jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]) if pad else a
-
-    out = _regime_batch(
-        model, {k: padded(v) for k, v in values.items()}, padded(y0s), cfg,
-        jnp.asarray(int(n_transient)), int(n_record), int(n_lyap_periods), int(n_blocks),
-        jnp.asarray(t0, y0s.dtype), size,
-    )
-    ys, exps, spread, status = (a[:batch] for a in out)
-    cls = classify(ys, exps if n_lyap_periods > 0 else None,
-                   spread if n_lyap_periods > 0 else None, status=status,
-                   max_period=max_period, tol=tol, chaos_threshold=chaos_threshold,
-                   n_sigma=n_sigma, lambda_floor=lambda_floor)
-    return RegimeMap(values, cls.code, cls.period, cls.threshold, exps, spread, status, ys,
-                     tuple(values))
+    lyap = n_lyap_periods > 0
+    res = sweep(model, grid, y0, n_transient, n_record, t0=t0, rtol=rtol, atol=atol,
+                solver=solver, max_steps=max_steps, chunk_size=chunk_size, devices=devices,
+                checkpoint=checkpoint, progress=progress, warn_failed=False, lyapunov=lyap,
+                n_blocks=n_blocks, lyapunov_periods=n_lyap_periods if lyap else None)
+    n = len(res)
+    nan2 = np.full((n, 2), np.nan)
+    exps = res.exponents if lyap else nan2
+    spread = res.spread if lyap else nan2
+    cls = classify(res.ys, exps if lyap else None, spread if lyap else None,
+                   status=res.status, max_period=max_period, tol=tol,
+                   chaos_threshold=chaos_threshold, n_sigma=n_sigma, lambda_floor=lambda_floor)
+    return RegimeMap({k: jnp.asarray(v) for k, v in res.params.items()}, cls.code, cls.period,
+                     cls.threshold, jnp.asarray(exps), jnp.asarray(spread),
+                     jnp.asarray(res.status), jnp.asarray(res.ys), tuple(res.params))
 
 
 # Periods in order of appearance (1, 2, 3, ...): distinct hues, none of them the red of chaos,
@@ -518,9 +412,9 @@ def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, l
         ax.pcolormesh(_edges(xs), _edges(ys), c[index], cmap=cmap, norm=norm)
     else:
         ax.scatter(px, py, c=c, cmap=cmap, norm=norm, s=12, marker="s")
-    ax.set_xlabel(_SYMBOLS.get(x, x))
+    ax.set_xlabel(symbol(x))
     if y is not None:
-        ax.set_ylabel(_SYMBOLS.get(y, y))
+        ax.set_ylabel(symbol(y))
     else:
         ax.set_yticks([])
     if title is not None:

@@ -163,6 +163,9 @@ def _check_params(model, params):
                          if jnp.issubdtype(current.dtype, jnp.floating) else float)
         arr = arr.astype(current.dtype)
         if current.ndim == 0:
+            if arr.ndim > 1:
+                raise ValueError(f"params[{name!r}] has shape {arr.shape}; allowed: a 1-D array "
+                                 "(one value per member) for a scalar field")
             arr = arr.reshape(-1)
         elif arr.shape[1:] != current.shape:
             # A non-scalar field (e.g. a Müller model's pitch_errors, shape (z,)): one value of
@@ -276,7 +279,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
           devices=None, checkpoint=None, progress: bool = True, max_steps: int | None = None,
           max_segments=None, refine_events=None, vmap_size: int | None = None,
           warn_failed: bool = True, lyapunov: bool = False, n_blocks: int = 10,
-          classify: bool = False, max_period: int = 16, period_tol: float = 1e-6) -> SweepResult:
+          lyapunov_periods: int | None = None, classify: bool = False, max_period: int = 16,
+          period_tol: float = 1e-6) -> SweepResult:
     r"""Poincaré sections of a model for a batch of parameter values (bifurcation diagrams, maps).
 
     **Arguments:**
@@ -327,6 +331,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
       flow restarts at every mesh period instead of every section, which moves the points by
       rounding only (tested to 1e-12 on a damped set). On the lane engine the tangents ride
       in the lanes after the transient and the points are bit-identical to the plain sweep's.
+    - `lyapunov_periods`: (lane engine) the Lyapunov window in mesh periods, from the first
+      point, instead of `n_record * every` (it may end before or after the last point).
     - `classify`: add `regime` and `period` from `gearjax.classify` (the points, and the
       exponents when `lyapunov=True`); `max_period` (capped at `n_record // 2`) and
       `period_tol` are its `max_period` and `tol`.
@@ -362,6 +368,12 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
                          "integer >= 1")
     check_count("n_blocks", n_blocks)
     check_count("lanes", lanes)
+    if lyapunov_periods is not None:
+        check_count("lyapunov_periods", lyapunov_periods)
+        if engine != "lanes":
+            raise ValueError(f"lyapunov_periods = {lyapunov_periods!r} applies to "
+                             "engine='lanes' only (the diffrax engine's window is n_record * "
+                             "every)")
     if classify and n_record < 2:
         raise ValueError(f"n_record = {n_record!r} is out of range for classify=True; allowed: "
                          "integer >= 2")
@@ -371,7 +383,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     common = dict(names=list(names), n=n, n_transient=int(n_transient),
                   n_record=int(n_record), every=int(every), t0=float(t0), rtol=rtol,
                   atol=atol, model=type(model).__name__, lyapunov=bool(lyapunov),
-                  n_blocks=int(n_blocks) if lyapunov else None, engine=engine)
+                  n_blocks=int(n_blocks) if lyapunov else None, engine=engine,
+                  lyapunov_periods=None if lyapunov_periods is None else int(lyapunov_periods))
     if engine == "lanes":
         for name, val in (("max_segments", max_segments), ("refine_events", refine_events),
                           ("vmap_size", vmap_size)):
@@ -400,7 +413,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         def run_chunk(idx):
             return _lanes_chunk(model, names, [v[idx] for v in values], y0[idx], t0, dtype,
                                 n_transient, n_record, every, solver, rtol, atol,
-                                int(max_steps), lanes, local_devices, lyapunov, n_blocks)
+                                int(max_steps), lanes, local_devices, lyapunov, n_blocks,
+                                lyapunov_periods)
     else:
         if chunk_size is None:
             chunk_size = 64 * n_dev
@@ -505,7 +519,7 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
 
 
 def _lanes_chunk(model, names, values, y0, t0, dtype, n_transient, n_record, every, solver,
-                 rtol, atol, max_steps, lanes, devices, lyapunov, n_blocks):
+                 rtol, atol, max_steps, lanes, devices, lyapunov, n_blocks, lyapunov_periods):
     """One chunk on the lane engine; after `jax.distributed.initialize`, member `j` of the
     chunk runs on process `j mod P` and the results are gathered on every process."""
     n_proc, rank = jax.process_count(), jax.process_index()
@@ -516,7 +530,7 @@ def _lanes_chunk(model, names, values, y0, t0, dtype, n_transient, n_record, eve
     sec = run_sections(models, np.asarray(y0[mine], dtype), int(n_transient), int(n_record),
                        every=int(every), solver=solver, rtol=rtol, atol=atol,
                        max_steps=max_steps, lanes=lanes, devices=devices, t0=t0,
-                       lyapunov=lyapunov, n_blocks=n_blocks)
+                       lyapunov=lyapunov, n_blocks=n_blocks, lyapunov_periods=lyapunov_periods)
     period = np.asarray(models.period, float).reshape(-1)
     ts = float(t0) + (n_transient + np.arange(n_record))[None, :] * (every * period[:, None])
     piece = dict(ts=ts.astype(dtype), ys=np.asarray(sec.ys), status=np.asarray(sec.status),

@@ -18,7 +18,6 @@ from gearjax._classify import (
     RegimeMap,
     classify,
     plot_regime_map,
-    product_grid,
     regime_label,
     regime_map,
 )
@@ -189,8 +188,8 @@ def test_regime_map_periodic_and_period_two():
     # paper's B = 3.5 gives a period-2 orbit with contact loss, B = 1 a period-1 orbit.
     fig4 = dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="sinusoidal")
     base = gearjax.SatoModel(**fig4)
-    grid = product_grid(nu=jnp.array([1.5, 2.0]), B=jnp.array([1.0, 3.5]))
-    res = regime_map(base, grid, jnp.zeros(2), 800, 32, 100, batch_size=3)
+    grid = gearjax.grid(nu=jnp.array([1.5, 2.0]), B=jnp.array([1.0, 3.5]))
+    res = regime_map(base, grid, jnp.zeros(2), 800, 32, 100, chunk_size=3)
     assert isinstance(res, RegimeMap) and res.names == ("nu", "B")
     np.testing.assert_allclose(res.params["nu"], [1.5, 1.5, 2.0, 2.0])
     np.testing.assert_allclose(res.params["B"], [1.0, 3.5, 1.0, 3.5])
@@ -221,7 +220,7 @@ def test_regime_map_periodic_and_period_two():
 
 
 def test_product_grid_order():
-    g = product_grid(nu=jnp.array([1.0, 2.0, 3.0]), B=jnp.array([0.5, 1.5]))
+    g = gearjax.grid(nu=jnp.array([1.0, 2.0, 3.0]), B=jnp.array([0.5, 1.5]))
     np.testing.assert_allclose(g["nu"], [1, 1, 2, 2, 3, 3])
     np.testing.assert_allclose(g["B"], [0.5, 1.5, 0.5, 1.5, 0.5, 1.5])
 
@@ -232,15 +231,16 @@ MODEL = gearjax.SatoModel(0.08, 1.5, 3.5, 1.0, 7.0)
 @pytest.mark.parametrize(
     "grid,kwargs,match",
     [
-        ({"mu": np.ones(2)}, {}, r"grid key 'mu' is not an array field of SatoModel"),
-        ({"stiffness": np.ones(2)}, {}, r"grid key 'stiffness' is not an array field"),
-        ({"nu": np.ones(2), "B": np.ones(3)}, {}, r"grid arrays must have equal lengths"),
+        ({"mu": np.ones(2)}, {}, r"params has 'mu', which is not a numeric field of SatoModel"),
+        ({"stiffness": np.ones(2)}, {}, r"params has 'stiffness', which is not a numeric field"),
+        ({"nu": np.ones(2), "B": np.ones(3)}, {}, r"params arrays must have equal lengths"),
         ({"nu": np.array([1.0, -1.0])}, {}, r"nu = -1.0 is out of range; allowed: nu > 0"),
-        ({"nu": np.ones((2, 2))}, {}, r"grid\['nu'\] must be a non-empty finite 1-D array"),
+        ({"nu": np.ones((2, 2))}, {}, r"params\['nu'\] has shape \(2, 2\); allowed: a 1-D"),
         ({"nu": np.ones(2)}, dict(y0=np.zeros((3, 2))), r"y0 must have shape \(2,\) or"),
         ({"nu": np.ones(2)}, dict(n_record=8), r"max_period = 16 is out of range"),
         ({"nu": np.ones(2)}, dict(n_transient=-3), r"n_transient = -3 is out of range"),
         ({}, {}, r"grid must be a non-empty dict"),
+        ({"nu": np.ones(2)}, dict(n_lyap_periods=-1), r"n_lyap_periods = -1 is out of range"),
     ],
 )
 def test_regime_map_bad_input(grid, kwargs, match):
@@ -261,14 +261,14 @@ def _fake_map(nu, B, code, period):
 
 
 def test_plot_regime_map_categories_and_labels():
-    g = product_grid(nu=jnp.array([1.0, 2.0, 3.0]), B=jnp.array([0.5, 1.5]))
+    g = gearjax.grid(nu=jnp.array([1.0, 2.0, 3.0]), B=jnp.array([0.5, 1.5]))
     code = [Regime.PERIODIC, Regime.PERIODIC, Regime.CHAOTIC, Regime.FAILED, Regime.PERIODIC,
             Regime.QUASIPERIODIC]
     period = [1, 2, 0, 0, 1, 0]
     ax = plot_regime_map(_fake_map(g["nu"], g["B"], code, period), title="test")
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == ["period 1", "period 2", "quasi-periodic", "chaotic", "failed"]
-    assert ax.get_xlabel() == r"$\nu$" and ax.get_ylabel() == r"$B$"
+    assert ax.get_xlabel() == "ν" and ax.get_ylabel() == "B"  # gearjax.plot.SYMBOLS
     # The legend sits right of the axes, inside the figure a plain savefig writes.
     fig = ax.figure
     fig.canvas.draw()
@@ -281,7 +281,7 @@ def test_plot_regime_map_categories_and_labels():
     # Swapped axes, and a scattered (non-product) set of points.
     ax2 = plot_regime_map(_fake_map(g["nu"], g["B"], code, period), x="B", y="nu",
                           legend=False)
-    assert ax2.get_xlabel() == r"$B$" and ax2.get_legend() is None
+    assert ax2.get_xlabel() == "B" and ax2.get_legend() is None
     ax3 = plot_regime_map(_fake_map([1.0, 2.0, 2.5], [0.5, 0.7, 0.1], code[:3], period[:3]))
     assert len(ax3.collections[0].get_offsets()) == 3
     with pytest.raises(ValueError, match=r"'eta' is not a parameter of the map"):

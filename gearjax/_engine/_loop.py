@@ -823,7 +823,8 @@ def _default_max_steps(n_transient, n_record, every):
 def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1, solver=None,
                  rtol: float = 1e-9, atol: float = 1e-9, max_steps: int | None = None,
                  lanes: int = 128, fast_trig: bool = True, newton_iterations: int = 2,
-                 devices=None, t0=0.0, lyapunov: bool = False, n_blocks: int = 10) -> Sections:
+                 devices=None, t0=0.0, lyapunov: bool = False, n_blocks: int = 10,
+                 lyapunov_periods: int | None = None) -> Sections:
     r"""Stroboscopic Poincaré sections of a batch of models by the lean lane engine.
 
     **Arguments:**
@@ -852,7 +853,8 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
       transient runs without tangents, then a second stage continues every member from its
       exact state (time, step size, contact mode) with the tangents of the step (forward
       mode, events included) in the lanes and Gram-Schmidt every mesh period. The points are
-      those of the plain run.
+      those of the plain run. `lyapunov_periods`: the window's length in mesh periods
+      instead (it may end before or after the last point).
 
     **Returns:** `Sections` with `ys` `(batch, n_record, n)` (NaN for failed members),
     `status` (`gearjax.Status`), and the counters `num_accepted_steps`, `num_rejected_steps`
@@ -912,13 +914,16 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
         return sec
     check_count("n_blocks", n_blocks)
     window = int(n_record) * int(every)
+    if lyapunov_periods is not None:
+        window = check_count("lyapunov_periods", lyapunov_periods)
     nb = min(int(n_blocks), window)
     cfg1 = dataclasses.replace(cfg, n_record=1)
     first, kept = _execute(cfg1, static, leaves, y0, (
         t0, n_tr, jnp.asarray(n_transient * every, jnp.int32), budget, z), None, devices, period)
     cfg2 = _Config(method, float(rtol), float(atol), int(n_record), int(every), cfg.lanes,
                    bool(fast_trig), window, nb, window // nb)
-    stop = jnp.asarray((n_transient + n_record) * every, jnp.int32)
+    stop = jnp.asarray(max((n_transient + n_record - 1) * every, n_transient * every + window),
+                       jnp.int32)
     start = {k: kept[k] for k in _KEEP}
     sec, final = _execute(cfg2, static, leaves, y0, (
         t0, n_tr, stop, budget, jnp.asarray(n_transient * every, jnp.int32)), start, devices,

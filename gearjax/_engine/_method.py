@@ -53,6 +53,9 @@ class Method:
 def method_of(solver, newton_iterations: int = 2) -> Method:
     """The `Method` of a diffrax Runge-Kutta solver; `ValueError` for anything else."""
     tab = getattr(solver, "tableau", None)
+    if not isinstance(solver, diffrax.AbstractSolver):
+        raise ValueError(f"solver = {solver!r} is not a diffrax solver; allowed: an instance of "
+                         "diffrax.AbstractSolver, e.g. diffrax.Tsit5()")
     if tab is None or not isinstance(solver, (diffrax.AbstractERK, diffrax.AbstractESDIRK)):
         raise ValueError(
             f"solver = {solver!r} is not supported by the engine; allowed: an explicit "
