@@ -135,3 +135,32 @@ def use_all_cores(n: int | None = None) -> int | None:
         return None
     _ours = want
     return want
+
+
+def enable_compilation_cache(directory=None) -> str:
+    """Turn on JAX's persistent compilation cache, so that a second process (a notebook
+    restarted, the next command-line run) loads the compiled engines instead of compiling them.
+
+    **Arguments:**
+
+    - `directory`: where the compiled programs are kept; default the environment variable
+      `GEARJAX_CACHE_DIR`, else `~/.cache/gearjax/jax`.
+
+    **Returns:** the directory used. Programs that compiled in under 0.5 s are not cached.
+    The command line (`python -m gearjax ...`) turns the cache on unless given
+    `--no-compile-cache`.
+    """
+    import jax
+
+    if directory is None:
+        directory = os.environ.get("GEARJAX_CACHE_DIR") or os.path.join(
+            os.path.expanduser("~"), ".cache", "gearjax", "jax")
+    if not isinstance(directory, (str, os.PathLike)) or not str(directory):
+        raise ValueError(f"directory = {directory!r} is not a path; allowed: a directory name "
+                         "(str or os.PathLike) or None")
+    directory = os.fspath(directory)
+    os.makedirs(directory, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", directory)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return directory

@@ -24,7 +24,6 @@ See `docs/engine.md` for the design and the measurements behind it. In short:
   batch neighbours (tested bit for bit).
 """
 
-import dataclasses
 import functools
 
 import equinox as eqx
@@ -613,13 +612,15 @@ def _tangent_init(cfg, n_state, dtype):
                 lblk=jnp.zeros((cfg.n_blocks, n_state), dtype))
 
 
-def _run_core(cfg: _Config, model_static, batched_leaves, y0, t0, n_transient, stop, max_steps,
-              lyap_start, start=None):
+def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_valid, t0, n_transient, stop,
+              max_steps, lyap_start, start=None):
     """The engine on one device. `stop` (traced): the mesh period at whose end a member is
     done; `lyap_start` (traced): the first period of the Lyapunov window (tangent mode);
     `start`: optional per-member lane state (`_KEEP` fields, `(batch, ...)`) to continue from
     instead of starting at t = 0 (a second stage). Returns `(Sections, final)` with `final`
-    the per-member `_KEEP` state at the end."""
+    the per-member `_KEEP` state at the end. Only the first `n_valid` (traced) members are
+    run; the rest of the batch is padding (so that batch sizes within one power of two share
+    one compiled program)."""
     n_batch, n_state = y0.shape
     n_lanes = cfg.lanes
     dtype = y0.dtype
@@ -677,7 +678,7 @@ def _run_core(cfg: _Config, model_static, batched_leaves, y0, t0, n_transient, s
 
     def inner_cond(carry):
         lanes, _, pts, ptr = carry
-        waiting = jnp.any(lanes.done) & (ptr < n_batch)
+        waiting = jnp.any(lanes.done) & (ptr < n_valid)
         full = jnp.any(lanes.n_buf >= _BUF_SLOTS)
         return jnp.any(~lanes.done) & ~waiting & ~full
 
@@ -687,7 +688,7 @@ def _run_core(cfg: _Config, model_static, batched_leaves, y0, t0, n_transient, s
 
     def outer_cond(carry):
         lanes, _, _, ptr, _ = carry
-        return jnp.any(~lanes.done) | (ptr < n_batch)
+        return jnp.any(~lanes.done) | (ptr < n_valid)
 
     def outer_body(carry):
         lanes, lane_leaves, pts, ptr, keep = carry
@@ -695,7 +696,7 @@ def _run_core(cfg: _Config, model_static, batched_leaves, y0, t0, n_transient, s
         keep = write_out(lanes, keep)
         free = lanes.done
         cand = ptr + jnp.cumsum(free.astype(jnp.int32), dtype=jnp.int32) - 1
-        refill = free & (cand < n_batch)
+        refill = free & (cand < n_valid)
         member = jnp.where(refill, cand, lanes.member).astype(jnp.int32)
         ptr = ptr + jnp.sum(refill.astype(jnp.int32), dtype=jnp.int32)
         new_leaves = gather(batched_leaves, member)
@@ -734,13 +735,13 @@ def _sharded_runner(cfg, model_static, devices):
                          devices=devices)
 
     @jax.jit
-    def run(leaves, y0, t0, n_transient, stop, max_steps, lyap_start, start):
-        def local(lv, y, st):
-            return _run_core(cfg, model_static, lv, y, t0, n_transient, stop, max_steps,
+    def run(leaves, y0, n_valid, t0, n_transient, stop, max_steps, lyap_start, start):
+        def local(lv, y, nv, st):
+            return _run_core(cfg, model_static, lv, y, nv[0], t0, n_transient, stop, max_steps,
                              lyap_start, st)
 
-        return jax.shard_map(local, mesh=mesh, in_specs=(P("b"), P("b"), P("b")),
-                             out_specs=P("b"), check_vma=False)(leaves, y0, start)
+        return jax.shard_map(local, mesh=mesh, in_specs=(P("b"), P("b"), P("b"), P("b")),
+                             out_specs=P("b"), check_vma=False)(leaves, y0, n_valid, start)
 
     return run
 
@@ -756,18 +757,23 @@ def _execute(cfg, static, leaves, y0, scalars, start, devices, period):
     n_dev = len(devices)
     # The queue runs longest-expected first (the longest simulated time, n periods of T), so
     # that the last members to finish are short ones and the lanes stay busy; members are then
-    # interleaved across devices (queue position q on device q mod D), padded with copies of
-    # the last. The order changes no member's result (each lane is independent).
+    # interleaved across devices (queue position q on device q mod D). Each device's block is
+    # padded to `_bucket` members (the padding is never run), so that batch sizes within one
+    # power of two share one compiled program. The order changes no member's result (each lane
+    # is independent).
     if isinstance(period, jax.core.Tracer):
         queue = np.arange(n_batch)
     else:
         queue = np.argsort(-np.asarray(period, float).reshape(n_batch), kind="stable")
-    padded = -(-n_batch // n_dev) * n_dev
-    slots = np.concatenate([np.arange(d, padded, n_dev) for d in range(n_dev)])
-    take = queue[np.minimum(slots, n_batch - 1)]
-    valid = slots < n_batch
+    per = _bucket(-(-n_batch // n_dev))
+    take = np.zeros(n_dev * per, int)
     inverse = np.empty(n_batch, int)
-    inverse[take[valid]] = np.nonzero(valid)[0]
+    n_valid = np.zeros(n_dev, np.int32)
+    for d in range(n_dev):
+        q = np.arange(d, n_batch, n_dev)
+        n_valid[d] = q.size
+        take[d * per: d * per + q.size] = queue[q]
+        inverse[queue[q]] = d * per + np.arange(q.size)
 
     def permute(tree):
         return jax.tree_util.tree_map(lambda a: a[take], tree)
@@ -777,25 +783,31 @@ def _execute(cfg, static, leaves, y0, scalars, start, devices, period):
 
     leaves_q, y0_q, start_q = permute(leaves), y0[take], permute(start)
     if n_dev == 1:
-        return unpermute(_run(cfg, static, leaves_q, y0_q, *scalars, start_q))
+        return unpermute(_run(cfg, static, leaves_q, y0_q, jnp.int32(n_valid[0]), *scalars,
+                              start_q))
     if _is_traced(y0, leaves, start):
         # Under a transformation (jit, jvp): one sharded program.
-        return unpermute(_sharded_runner(cfg, static, devices)(leaves_q, y0_q, *scalars,
-                                                               start_q))
+        return unpermute(_sharded_runner(cfg, static, devices)(
+            leaves_q, y0_q, jnp.asarray(n_valid), *scalars, start_q))
     # Concrete inputs: one asynchronous call per device, which run concurrently (measured: a
     # shard_map over two CPU host devices ran the two engines one after the other).
-    block = padded // n_dev
     outs = []
     for d, dev in enumerate(devices):
-        part = slice(d * block, (d + 1) * block)
+        part = slice(d * per, (d + 1) * per)
 
         def put(tree, part=part, dev=dev):
             return jax.device_put(jax.tree_util.tree_map(lambda a: a[part], tree), dev)
 
-        outs.append(_run(cfg, static, put(leaves_q), put(y0_q), *jax.device_put(scalars, dev),
-                         put(start_q)))
+        outs.append(_run(cfg, static, put(leaves_q), put(y0_q),
+                         jax.device_put(jnp.int32(n_valid[d]), dev),
+                         *jax.device_put(scalars, dev), put(start_q)))
     out = jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *outs)
     return unpermute(out)
+
+
+def _bucket(k):
+    """Members per device padded to a power of two (at least 2)."""
+    return 1 << max(int(k) - 1, 1).bit_length()
 
 
 def _exponents(final, cfg, period, status):
@@ -896,8 +908,7 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     # No more lanes than members per device, rounded up to a power of two: idle lanes still
     # cost every iteration (64 members on 2 devices: 0.37 s at 128 lanes, 0.14 s at 32), and
     # the rounding bounds the number of compiled lane counts (results do not depend on it).
-    per_device = -(-n_batch // n_dev)
-    lanes = min(int(lanes), 1 << max(per_device - 1, 1).bit_length())
+    lanes = min(int(lanes), _bucket(-(-n_batch // n_dev)))
     cfg = _Config(method, float(rtol), float(atol), int(n_record), int(every),
                   max(lanes, 2), bool(fast_trig))
     # n_transient, the stop periods and max_steps are traced: changing them does not
@@ -917,7 +928,9 @@ def run_sections(models, y0, n_transient: int, n_record: int, *, every: int = 1,
     if lyapunov_periods is not None:
         window = check_count("lyapunov_periods", lyapunov_periods)
     nb = min(int(n_blocks), window)
-    cfg1 = dataclasses.replace(cfg, n_record=1)
+    # The first stage is the plain program (same configuration) stopped at the first point:
+    # one compilation serves plain sweeps and Lyapunov transients.
+    cfg1 = cfg
     first, kept = _execute(cfg1, static, leaves, y0, (
         t0, n_tr, jnp.asarray(n_transient * every, jnp.int32), budget, z), None, devices, period)
     cfg2 = _Config(method, float(rtol), float(atol), int(n_record), int(every), cfg.lanes,
