@@ -68,18 +68,20 @@ print("separation:", bool(np.any(np.asarray(traj.ys[:, 0]) < 0)),
     ],
     "sweeps_and_regime_maps.ipynb": [
         ("md", "# Sweeps, bifurcation diagrams and regime maps\n\n`gj.sweep` integrates the "
-               "Poincaré section of every member of a parameter batch (vmapped in chunks, "
-               "sharded over all devices, checkpointed); `gj.regime_map` adds Lyapunov exponents "
+               "Poincaré section of every member of a parameter batch on the lane engine (one "
+               "batched integrator per device, every core by default, checkpointed by chunks; "
+               "`engine=\"diffrax\"` is the reference path); `gj.regime_map` adds Lyapunov exponents "
                "and classifies each member as periodic (with its period), quasi-periodic or "
                "chaotic. The exact (event-located) Sato model at the paper's Fig. 1 set."),
         ("code", SETUP + """
 import collections, glob, tempfile"""),
         ("code", """model = gj.SatoModel(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)  # trapezoidal k
 n_transient, n_record = (150, 32) if SMALL else (300, 100)
-# nu swept at B = 3.5. Sweeps with the same swept names and shapes share one compilation, so
-# B is a one-value axis here like in the 2-D map below ({"nu": nus} alone works as well).
+# nu swept at B = 3.5. Sweeps with the same swept names share one compilation (batch sizes
+# within one power of two per device), so B is a one-value axis here like in the 2-D map below
+# ({"nu": nus} alone works as well).
 params = gj.grid(nu=np.linspace(0.5, 3.0, 32 if SMALL else 1000), B=[3.5])
-opts = dict(solver=diffrax.Tsit5(), chunk_size=16 if SMALL else 128)  # tol 1e-9 by default
+opts = dict(chunk_size=16 if SMALL else 256)  # Tsit5, tol 1e-9 by default
 ckpt = tempfile.mkdtemp(prefix="gearjax_sweep_")
 res = gj.sweep(model, params, np.zeros(2), n_transient, n_record, checkpoint=ckpt, **opts)
 codes, counts = np.unique(res.status, return_counts=True)
@@ -133,15 +135,15 @@ switches = res2.num_events / (n_transient + n_record)
 ax = gj.plot_map(res2, switches, label="contact switches per mesh period")
 plt.show()"""),
         ("md", "**Regime map.** Per member: a transient, then the Lyapunov spectrum (tangent "
-               "maps by forward-mode AD of the exact flow) and the section points of the same "
+               "maps by forward-mode AD of the exact flow, riding in the engine's lanes) and the "
+               "section points of the same "
                "run; a member is chaotic when $\\lambda_1$ exceeds a threshold set by its "
                "convergence estimate. The exponents of a gear model sum to $-2\\zeta$ exactly "
                "(the flow contracts areas by $e^{-2\\zeta t}$), a check of every member."),
         ("code", """side = 3 if SMALL else 30   # 30 x 30: several minutes on 2 CPU cores
 n_record_rm, n_lyap = (32, 64) if SMALL else (64, 300)
 rm = gj.regime_map(model, gj.grid(nu=np.linspace(1.0, 3.0, side), B=np.linspace(0.5, 5.0, side)),
-                   np.zeros(2), n_transient, n_record_rm, n_lyap, max_period=n_record_rm // 2,
-                   batch_size=9 if SMALL else 64)
+                   np.zeros(2), n_transient, n_record_rm, n_lyap, max_period=n_record_rm // 2)
 labels = [f"period {p}" if c == gj.Regime.PERIODIC else gj.Regime(int(c)).name.lower()
           for c, p in zip(np.asarray(rm.code), np.asarray(rm.period))]
 print(collections.Counter(labels).most_common())
