@@ -7,8 +7,9 @@ from ._devices import use_all_cores as _use_all_cores
 _use_all_cores()  # one JAX CPU device per core, before any JAX computation (gearjax/_devices.py)
 
 from ._integrate import (
-    default_solver as default_solver,
+    advance as advance,
     flow as flow,
+    FlowState as FlowState,
     FlowStats as FlowStats,
     poincare as poincare,
     PoincareSection as PoincareSection,
@@ -47,6 +48,7 @@ from ._models.muller import (
     torques_to_excitation as torques_to_excitation,
 )
 from ._models.sato import SatoModel as SatoModel
+from ._options import IntegrationOptions as IntegrationOptions
 from ._physical import SpurGearPair as SpurGearPair
 from ._plot_branch import plot_branch as plot_branch
 from ._shooting import (

@@ -37,8 +37,8 @@ def _cmd_paper(args):
 
     try:
         summary = paper_figures(args.out, n_transient=args.transient, n_record=args.record,
-                                n_phase=args.phase, rtol=args.rtol, atol=args.tol,
-                                solver=_solver(args.solver), cases=args.cases or PAPER_CASES)
+                                n_phase=args.phase, options=_integration(args, args.tol),
+                                cases=args.cases or PAPER_CASES)
     except ValueError as e:
         raise _UsageError(e)
     with open(os.path.join(args.out, "summary.json"), "w") as f:
@@ -51,21 +51,37 @@ def _cmd_paper(args):
     return 0
 
 
-_SOLVERS = {
-    "kvaerno5": None,
-    "tsit5": "Tsit5",
-    "dopri5": "Dopri5",
-    "dopri8": "Dopri8",
-}
+_SOLVERS = ("kvaerno5", "tsit5", "dopri5", "dopri8")
+_SOLVER_HELP = ("diffrax solver: " + ", ".join(_SOLVERS) + " (default: that of "
+                "gearjax.IntegrationOptions(), tsit5; kvaerno5 is implicit, with a Newton "
+                "root finder)")
+_TOL_DEFAULT = "that of gearjax.IntegrationOptions(), 1e-9"
+_TOL_HELP = f"default: {_TOL_DEFAULT}"
 
 
 def _solver(name):
+    """The diffrax solver named on the command line (None: the default of the options)."""
+    if name is None:
+        return None
     import diffrax
+    import optimistix as optx
 
     key = name.lower()
     if key not in _SOLVERS:
         raise _UsageError(f"--solver {name!r} is not known; allowed: {', '.join(_SOLVERS)}")
-    return None if _SOLVERS[key] is None else getattr(diffrax, _SOLVERS[key])()
+    if key == "kvaerno5":
+        return diffrax.Kvaerno5(root_finder=diffrax.with_stepsize_controller_tols(optx.Newton)())
+    return dict(tsit5=diffrax.Tsit5, dopri5=diffrax.Dopri5, dopri8=diffrax.Dopri8)[key]()
+
+
+def _integration(args, atol=None):
+    """The `IntegrationOptions` of a command: `--solver`, `--rtol` and the given `atol` (default
+    `--rtol`) on top of the package's defaults (each one left out comes from
+    `IntegrationOptions()`)."""
+    from ._options import merge_options
+
+    return merge_options(None, solver=_solver(args.solver), rtol=args.rtol,
+                         atol=args.rtol if atol is None else atol)
 
 
 def _parse_range(text):
@@ -181,8 +197,9 @@ def _cmd_sweep(args):
         params = ranges
     try:
         model = _build_model(args.model, _parse_set(args.set))
-        res = gj.sweep(model, params, np.zeros(2), args.transient, args.record, rtol=args.rtol,
-                       atol=args.atol, solver=_solver(args.solver), every=args.every,
+        opts = _integration(args, args.atol)
+        res = gj.sweep(model, params, np.zeros(2), args.transient, args.record, rtol=opts.rtol,
+                       atol=opts.atol, solver=opts.solver, every=args.every,
                        checkpoint=args.checkpoint, progress=True, lyapunov=args.lyapunov,
                        classify=args.classify)
     except ValueError as e:
@@ -259,7 +276,7 @@ def _initial_guess(model, args):
     if args.guess:
         return np.array(_parse_pair("--guess", args.guess, "x,v"))
     sec = gj.poincare(model, np.zeros(2), args.transient, 1, every=args.periods,
-                      solver=_solver(args.solver))
+                      options=_integration(args))
     return np.asarray(sec.ys[0])
 
 
@@ -267,8 +284,7 @@ def _orbit(model, args):
     import gearjax as gj
 
     return gj.find_periodic_orbit(model, _initial_guess(model, args), periods=args.periods,
-                                  segments=args.segments, solver=_solver(args.solver),
-                                  rtol=args.rtol, atol=args.rtol)
+                                  segments=args.segments, options=_integration(args))
 
 
 def _orbit_json(orbit):
@@ -324,8 +340,8 @@ def _cmd_continue(args):
         model = _build_model(args.model, _parse_set(args.set))
         orbit = _orbit(model, args)
         branch = gj.continuation(model, args.param, orbit, (lo, hi), step=args.step,
-                                 max_steps=args.max_steps, solver=_solver(args.solver),
-                                 rtol=args.rtol, atol=args.rtol, direction=args.direction)
+                                 max_steps=args.max_steps, options=_integration(args),
+                                 direction=args.direction)
     except ValueError as e:
         raise _UsageError(e)
     except RuntimeError as e:
@@ -360,7 +376,7 @@ def _cmd_fit(args):
         names = [n.strip() for n in args.params.split(",") if n.strip()]
         result = fit(model, data.t, data.te, names, segments=args.segments,
                      sigma=data.sigma, max_steps=args.max_steps, progress=True,
-                     solver=_solver(args.solver), rtol=args.rtol, atol=args.rtol)
+                     options=_integration(args))
     except ValueError as e:
         raise _UsageError(e)
     except RuntimeError as e:
@@ -381,13 +397,14 @@ def _cmd_lyapunov(args):
 
     try:
         model = _build_model(args.model, _parse_set(args.set))
+        opts = _integration(args)
         res = gj.lyapunov_spectrum(model, np.zeros(2), args.transient, args.periods,
-                                   solver=_solver(args.solver), rtol=args.rtol, atol=args.rtol)
+                                   options=opts)
         # Sections every period of the excitation: z mesh periods for a Müller model with
         # pitch errors on z teeth, else one.
         every = int(getattr(model, "error_period", 1))
         sec = gj.poincare(model, np.zeros(2), -(-args.transient // every), 64, every=every,
-                          solver=_solver(args.solver), rtol=args.rtol, atol=args.rtol)
+                          options=opts)
         cls = gj.classify(np.asarray(sec.ys)[None], np.asarray(res.exponents)[None],
                           np.asarray(res.spread)[None])
     except ValueError as e:
@@ -411,8 +428,8 @@ def _add_orbit_options(p):
     p.add_argument("--guess", default=None, help="initial guess x,v (default: simulate)")
     p.add_argument("--transient", type=int, default=200,
                    help="periods simulated for the default guess")
-    p.add_argument("--solver", default="tsit5")
-    p.add_argument("--rtol", type=float, default=1e-10)
+    p.add_argument("--solver", default=None, help=_SOLVER_HELP)
+    p.add_argument("--rtol", type=float, default=None, help=f"rtol = atol ({_TOL_HELP})")
 
 
 def build_parser():
@@ -422,11 +439,12 @@ def build_parser():
     pp.add_argument("--out", default="figures", help="output directory")
     pp.add_argument("--transient", type=int, default=300, help="mesh periods of transient")
     pp.add_argument("--record", type=int, default=2000, help="Poincaré points per figure")
-    pp.add_argument("--rtol", type=float, default=1e-10)
-    pp.add_argument("--tol", "--atol", dest="tol", type=float, default=1e-10)
+    pp.add_argument("--rtol", type=float, default=None, help=_TOL_HELP)
+    pp.add_argument("--tol", "--atol", dest="tol", type=float, default=None,
+                    help=f"atol (default: --rtol if given, else {_TOL_DEFAULT})")
     pp.add_argument("--phase", type=int, default=40,
                     help="mesh periods in the phase-plane and dynamic-load panels")
-    pp.add_argument("--solver", default="kvaerno5", help=", ".join(_SOLVERS))
+    pp.add_argument("--solver", default=None, help=_SOLVER_HELP)
     # Names only (importing gearjax here would start JAX before _setup_jax sets XLA_FLAGS).
     pp.add_argument("--cases", default=None,
                     help="comma-separated cases (default: all): fig1, fig2, fig3, fig4, sato6c, "
@@ -443,9 +461,10 @@ def build_parser():
     ps.add_argument("--transient", type=int, default=300)
     ps.add_argument("--record", type=int, default=100)
     ps.add_argument("--every", type=int, default=1, help="mesh periods per section")
-    ps.add_argument("--rtol", type=float, default=1e-9)
-    ps.add_argument("--atol", type=float, default=1e-9)
-    ps.add_argument("--solver", default="tsit5", help=", ".join(_SOLVERS))
+    ps.add_argument("--rtol", type=float, default=None, help=_TOL_HELP)
+    ps.add_argument("--atol", type=float, default=None,
+                    help=f"default: --rtol if given, else {_TOL_DEFAULT}")
+    ps.add_argument("--solver", default=None, help=_SOLVER_HELP)
     ps.add_argument("--checkpoint", default=None, help="directory for resumable chunks")
     ps.add_argument("--lyapunov", action="store_true",
                     help="also compute each member's Lyapunov spectrum over the recorded periods")
@@ -480,8 +499,8 @@ def build_parser():
     pf.add_argument("--te-scale", type=float, default=None,
                     help="length scale of te (physical data)")
     pf.add_argument("--max-steps", type=int, default=100)
-    pf.add_argument("--solver", default="tsit5")
-    pf.add_argument("--rtol", type=float, default=1e-9)
+    pf.add_argument("--solver", default=None, help=_SOLVER_HELP)
+    pf.add_argument("--rtol", type=float, default=None, help=f"rtol = atol ({_TOL_HELP})")
     pf.add_argument("--out", default="fit_out")
     pf.set_defaults(func=_cmd_fit)
 
@@ -490,8 +509,8 @@ def build_parser():
     pl.add_argument("--set", action="append", help="parameter name=value (repeatable)")
     pl.add_argument("--transient", type=int, default=300)
     pl.add_argument("--periods", type=int, default=2000)
-    pl.add_argument("--solver", default="tsit5")
-    pl.add_argument("--rtol", type=float, default=1e-10)
+    pl.add_argument("--solver", default=None, help=_SOLVER_HELP)
+    pl.add_argument("--rtol", type=float, default=None, help=f"rtol = atol ({_TOL_HELP})")
     pl.add_argument("--out", default=None)
     pl.set_defaults(func=_cmd_lyapunov)
     return p

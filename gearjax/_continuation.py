@@ -40,8 +40,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, Float
-from ._integrate import check_count, make_config
+from ._integrate import check_count
 from ._models._base import AbstractGearModel
+from ._options import IntegrationOptions, merge_options
 from ._shooting import (
     ConvergenceError,
     PeriodicOrbit,
@@ -128,7 +129,8 @@ class Branch:
     - `model`: the model (other parameters) of the branch; `periods`, `segments`, `bounds`.
     - `termination`: why the continuation stopped (`"bounds"`, `"max_steps"`, `"min_step"`,
       `"closed"`).
-    - `options`: the continuation options (reused by `switch_branch`).
+    - `options`: the continuation options (reused by `switch_branch`), a dict; its
+      `"integration"` entry is the `IntegrationOptions` of the branch.
     """
 
     param: str
@@ -181,7 +183,7 @@ class _Correction(eqx.Module):
 
 
 @eqx.filter_jit
-def _correct(model, cfg, z_pred, normal, tol, max_dz, param: str, periods: int, m: int,
+def _correct(model, options, z_pred, normal, tol, max_dz, param: str, periods: int, m: int,
              max_iter: int):
     r"""Newton on $[R(Y, \lambda);\ n^\top (z - z_{pred})] = 0$ from $z_{pred}$.
 
@@ -192,7 +194,8 @@ def _correct(model, cfg, z_pred, normal, tol, max_dz, param: str, periods: int, 
     n = 2 * m
 
     def lin_at(z):
-        return linearise(model, cfg, z[:n].reshape(m, 2), periods, param, z[n], with_param=True)
+        return linearise(model, options, z[:n].reshape(m, 2), periods, param, z[n],
+                         with_param=True)
 
     def body(c):
         z, _, k, polished, _, _, _ = c
@@ -268,13 +271,13 @@ def _check_param(model, param):
 class _Continuer:
     """Holds the static options of one continuation run and the jitted corrector's arguments."""
 
-    def __init__(self, model, param, periods, m, cfg, newton_tol, max_corrector_iter,
+    def __init__(self, model, param, periods, m, options, newton_tol, max_corrector_iter,
                  param_weight):
         self.model = model
         self.param = param
         self.periods = periods
         self.m = m
-        self.cfg = cfg
+        self.options = options.for_span(periods / m)
         self.dtype = jnp.result_type(model.nu)
         self.tol = jnp.asarray(newton_tol, self.dtype)
         self.max_iter = int(max_corrector_iter)
@@ -282,7 +285,7 @@ class _Continuer:
         self.w2 = np.concatenate([np.full(n, 1.0 / m), [param_weight ** 2]])
 
     def correct(self, z_pred, normal, max_dz):
-        corr = _correct(self.model, self.cfg, jnp.asarray(z_pred, self.dtype),
+        corr = _correct(self.model, self.options, jnp.asarray(z_pred, self.dtype),
                         jnp.asarray(normal, self.dtype), self.tol,
                         jnp.asarray(max_dz, self.dtype), self.param, self.periods, self.m,
                         self.max_iter)
@@ -491,10 +494,9 @@ def _check_steps(step, max_steps, min_step, max_step):
 def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bounds, *,
                  step: float = 0.01, max_steps: int = 200, min_step: float = 1e-6,
                  max_step: float | None = None, direction: int = +1, param_weight: float = 1.0,
-                 rtol: float = 1e-10, atol: float = 1e-10, solver=None,
+                 options: IntegrationOptions | None = None, rtol=None, atol=None, solver=None,
                  newton_tol: float = 1e-8, max_corrector_iter: int = 8, locate: bool = True,
-                 max_solver_steps: int = 100_000, max_segments=None,
-                 refine_events=None) -> Branch:
+                 max_solver_steps=None, max_segments=None, refine_events=None) -> Branch:
     r"""Pseudo-arclength continuation of a periodic orbit in one numeric model parameter.
 
     Follows the branch of period-`orbit.periods` orbits through `orbit` in the parameter
@@ -519,8 +521,11 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
     - `direction`: `+1` to start towards increasing `param`, `-1` towards decreasing.
     - `param_weight`: weight $w_\lambda$ of the parameter in the arclength metric (the state
       part has weight $1/m$ per component).
-    - `rtol`, `atol`, `solver`, `max_solver_steps` (the flow's `max_steps`), `max_segments`,
-      `refine_events`: integration options of `gearjax.flow`.
+    - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
+      rtol = atol = 1e-9), as in `gearjax.flow`.
+    - `rtol`, `atol`, `solver`, `max_solver_steps` (the flow's `max_steps`; `max_steps` here
+      counts branch points), `max_segments`, `refine_events`: shorthands that override the
+      fields of `options` (None: from `options`).
     - `newton_tol`: corrector tolerance (residual $\le$ `newton_tol` $(1 + \max|Y|)$).
     - `max_corrector_iter`: Newton iterations per correction.
     - `locate`: locate bifurcations by root solves (else only the branch is computed).
@@ -535,20 +540,21 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
         raise ValueError(f"direction = {direction!r}; allowed: +1 or -1")
     if not (isinstance(param_weight, (int, float)) and param_weight > 0):
         raise ValueError(f"param_weight = {param_weight!r}; allowed: a positive number")
+    integration = merge_options(options, solver=solver, rtol=rtol, atol=atol,
+                                max_steps=max_solver_steps, max_segments=max_segments,
+                                refine_events=refine_events)
     periods, m = orbit.periods, orbit.segments
     check_count("max_corrector_iter", max_corrector_iter)
-    check_shooting_options(periods, m, newton_tol, max_corrector_iter, rtol, atol)
+    check_shooting_options(periods, m, newton_tol, max_corrector_iter, integration)
     max_step = _check_steps(step, max_steps, min_step, max_step)
     lam0 = float(getattr(model, param))
     bounds = _check_bounds(bounds, lam0, param)
-    cfg = make_config(solver, rtol, atol, max_solver_steps, max_segments, refine_events,
-                      span_periods=periods / m)
-    options = dict(step=step, max_steps=max_steps, min_step=min_step, max_step=max_step,
-                   param_weight=param_weight, rtol=rtol, atol=atol, solver=solver,
-                   newton_tol=newton_tol, max_corrector_iter=max_corrector_iter, locate=locate,
-                   max_solver_steps=max_solver_steps, max_segments=max_segments,
-                   refine_events=refine_events)
-    ct = _Continuer(model, param, periods, m, cfg, newton_tol, max_corrector_iter, param_weight)
+    record = dict(step=step, max_steps=max_steps, min_step=min_step, max_step=max_step,
+                  param_weight=param_weight, newton_tol=newton_tol,
+                  max_corrector_iter=max_corrector_iter, locate=locate,
+                  integration=integration)
+    ct = _Continuer(model, param, periods, m, integration, newton_tol, max_corrector_iter,
+                    param_weight)
     n = 2 * m
     z0 = np.concatenate([np.asarray(orbit.segment_states, float).reshape(-1), [lam0]])
     e = np.zeros(n + 1)
@@ -565,7 +571,12 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
     p0 = _Point(corr, t0, 0.0)
     points, bifs, termination = _run(ct, p0, bounds, step, max_steps, min_step, max_step,
                                      locate)
-    return _to_branch(ct, points, bifs, bounds, termination, options)
+    return _to_branch(ct, points, bifs, bounds, termination, record)
+
+
+# The options of `continuation` that `switch_branch` takes by keyword besides its own.
+_SWITCH_OPTIONS = ("min_step", "max_step", "param_weight", "newton_tol", "max_corrector_iter",
+                   "locate")
 
 
 def _doubled_direction(bp: BifurcationPoint, blocks, m):
@@ -579,7 +590,9 @@ def _doubled_direction(bp: BifurcationPoint, blocks, m):
 
 def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, bounds=None,
                   step: float | None = None, max_steps: int | None = None,
-                  direction: int = +1, **options) -> Branch:
+                  direction: int = +1, options: IntegrationOptions | None = None, rtol=None,
+                  atol=None, solver=None, max_solver_steps=None, max_segments=None,
+                  refine_events=None, **continuation_options) -> Branch:
     r"""Switch from a period doubling of `branch` onto the period-doubled branch and continue it.
 
     The period-$2p$ orbit near the period doubling $(Y^*, \lambda^*)$ is
@@ -599,7 +612,14 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
     - `bounds`, `step`, `max_steps`: as in `continuation` (default: those of `branch`).
     - `direction`: `+1` to follow the half-branch on the $+w$ side, `-1` the $-w$ side
       (the two are the same orbit shifted by one mesh period).
-    - `**options`: other options of `continuation` (default: those of `branch`).
+    - `options`: an `IntegrationOptions` (default: the branch's, `branch.options
+      ["integration"]`).
+    - `rtol`, `atol`, `solver`, `max_solver_steps`, `max_segments`, `refine_events`:
+      shorthands that override the fields of `options` (None: from `options`), as in
+      `continuation`.
+    - `**continuation_options`: other options of `continuation` (`min_step`, `max_step`,
+      `param_weight`, `newton_tol`, `max_corrector_iter`, `locate`; default: those of
+      `branch`).
 
     **Returns:** the period-$2p$ `Branch` (with `2m` segments).
     """
@@ -609,7 +629,17 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
         raise ValueError(
             f"switch_branch needs a period-doubling point; got {getattr(bp, 'kind', bp)!r}")
     opts = dict(branch.options)
-    opts.update(options)
+    unknown = sorted(set(continuation_options) - set(_SWITCH_OPTIONS))
+    if unknown:
+        raise ValueError(f"switch_branch got {', '.join(map(repr, unknown))}, which is not an "
+                         f"option; allowed: {', '.join(_SWITCH_OPTIONS)} and the integration "
+                         "options (options, rtol, atol, solver, max_solver_steps, "
+                         "max_segments, refine_events)")
+    opts.update(continuation_options)
+    opts["integration"] = merge_options(
+        branch.options["integration"] if options is None else options, solver=solver,
+        rtol=rtol, atol=atol, max_steps=max_solver_steps, max_segments=max_segments,
+        refine_events=refine_events)
     if step is not None:
         opts["step"] = step
     if max_steps is not None:
@@ -622,16 +652,15 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
                             opts.get("max_step"))
     m1 = branch.segments
     periods, m = 2 * branch.periods, 2 * m1
-    cfg = make_config(opts["solver"], opts["rtol"], opts["atol"], opts["max_solver_steps"],
-                      opts["max_segments"], opts["refine_events"], span_periods=periods / m)
-    ct = _Continuer(branch.model, branch.param, periods, m, cfg, opts["newton_tol"],
+    ct = _Continuer(branch.model, branch.param, periods, m, opts["integration"],
+                    opts["newton_tol"],
                     opts["max_corrector_iter"], opts["param_weight"])
     n = 2 * m
     lam = bp.param_value
     bounds = _check_bounds(bounds, lam, branch.param)
     # Segment transition matrices at the bifurcation, for the period-p system.
-    ct1 = _Continuer(branch.model, branch.param, branch.periods, m1, cfg, opts["newton_tol"],
-                     opts["max_corrector_iter"], opts["param_weight"])
+    ct1 = _Continuer(branch.model, branch.param, branch.periods, m1, opts["integration"],
+                     opts["newton_tol"], opts["max_corrector_iter"], opts["param_weight"])
     z1 = np.concatenate([bp.segment_states.reshape(-1), [lam]])
     e1 = np.zeros(2 * m1 + 1)
     e1[-1] = 1.0

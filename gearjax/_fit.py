@@ -51,7 +51,6 @@ import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -61,8 +60,9 @@ import optimistix as optx
 
 from ._custom_types import Array, Float
 from ._data import TransmissionErrorData
-from ._integrate import _simulate, _span_periods, check_count, make_config, simulate
+from ._integrate import FlowState, _span_periods, advance, check_count, simulate
 from ._models._base import AbstractGearModel
+from ._options import IntegrationOptions, merge_options
 from ._status import Status
 
 __all__ = ["FitResult", "SyntheticTransmissionError", "fit", "synthetic_transmission_error",
@@ -117,8 +117,9 @@ def _check_observation(observation):
 
 def synthetic_transmission_error(model: AbstractGearModel, y0, t1, *, n_samples=None,
                                  sample_rate=None, noise=0.01, key=None, t0=0.0,
-                                 observation="x", solver=None, rtol=1e-11,
-                                 atol=1e-11) -> SyntheticTransmissionError:
+                                 observation="x", options: IntegrationOptions | None = None,
+                                 solver=None, rtol=None,
+                                 atol=None) -> SyntheticTransmissionError:
     r"""Measured-like transmission error from a model: samples of its TE plus Gaussian noise.
 
     $$te_j = h(t_j, y(t_j)) + \epsilon_j,\qquad \epsilon_j \sim N(0, s^2),\qquad
@@ -135,12 +136,16 @@ def synthetic_transmission_error(model: AbstractGearModel, y0, t1, *, n_samples=
     - `t0`: the start of the record.
     - `observation`: `"x"` (the model's $x$, default), `"v"`, or `h(model, t, y)` vectorised
       over samples.
-    - `solver`, `rtol`, `atol`: integration; default `diffrax.Dopri8()` at 1e-11 (a different
-      method from the fit's default, so a fit is not checked against its own integrator).
+    - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
+      rtol = atol = 1e-9, the fit's default too: to check a fit against data from another
+      integrator, pass e.g. `solver=diffrax.Dopri8(), rtol=1e-11, atol=1e-11`).
+    - `solver`, `rtol`, `atol`: shorthands that override the fields of `options` (None: from
+      `options`).
 
     **Returns:** a `SyntheticTransmissionError` (with `sigma` the constant noise level, and the
     clean signal and states).
     """
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol)
     _check_observation(observation)
     if (n_samples is None) == (sample_rate is None):
         raise ValueError("give exactly one of n_samples and sample_rate")
@@ -160,10 +165,7 @@ def synthetic_transmission_error(model: AbstractGearModel, y0, t1, *, n_samples=
             raise ValueError(f"sample_rate = {sample_rate!r} gives {count} sample on "
                              f"[{t0}, {t1}]; allowed: at least 2")
         ts = t0 + np.arange(count) / sample_rate
-    if solver is None:
-        solver = diffrax.Dopri8()
-    sol = simulate(model, y0, float(ts[-1]), ts=ts, t0=t0, solver=solver, rtol=rtol,
-                   atol=atol)
+    sol = simulate(model, y0, float(ts[-1]), ts=ts, t0=t0, options=opts)
     states = np.asarray(sol.ys)
     clean = np.asarray(_observe(observation, model, jnp.asarray(ts), sol.ys))
     std = float(noise * (clean.max() - clean.min()))
@@ -222,7 +224,7 @@ class _Problem(eqx.Module):
     """Everything the residual function needs; arrays are traced, the rest is static."""
 
     model: AbstractGearModel
-    cfg: eqx.Module
+    options: IntegrationOptions  # sized for the flow between two samples
     seg_ts: Float[Array, "segments samples"]
     seg_te: Float[Array, "segments samples"]
     seg_w: Float[Array, "segments samples"]  # 1/sigma on observed samples, 0 on padding
@@ -249,8 +251,9 @@ class _Problem(eqx.Module):
 
     def trajectories(self, u):
         model, states = self.unpack(u)
-        sols = jax.vmap(lambda y0, ts: _simulate(model, self.cfg, y0, ts))(states, self.seg_ts)
-        return model, states, sols
+        ys, status = jax.vmap(lambda y0, ts: _segment(model, self.options, y0, ts))(
+            states, self.seg_ts)
+        return model, states, _Trajectories(ys, status)
 
     def residuals(self, u):
         return self.residuals_and_output(u)[0]
@@ -265,6 +268,23 @@ class _Problem(eqx.Module):
         # region rejects the step instead of propagating NaN.
         r = jnp.concatenate([r_data, r_cont])
         return jnp.where(jnp.isfinite(r), r, 1e6), (obs, gaps, sols.status)
+
+
+class _Trajectories(eqx.Module):
+    ys: Float[Array, "segments samples 2"]
+    status: Array
+
+
+def _segment(model, options, y0, ts):
+    """The states of one shooting segment at its sample times `ts` (from `y0` at `ts[0]`) and
+    its status: a chain of `advance` calls, restarting exactly at each sample."""
+
+    def step(state, t_next):
+        state = advance(model, state, t_next, options)
+        return state, state.y
+
+    final, ys = jax.lax.scan(step, FlowState.start(model, ts[0], y0), ts[1:])
+    return jnp.concatenate([y0[None], ys], axis=0), final.status
 
 
 def _residuals(u, problem):
@@ -638,8 +658,8 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
         "zeta", "eta"), *, y0=None, y0_guess=None, segments: int = 1,
         continuity_weight: float = 100.0, sigma=None, bounds=None, observation="x",
         optimizer: str = "levenberg-marquardt", max_steps: int = 100, tol: float = 1e-8,
-        learning_rate: float = 1e-2, progress=None, solver=None, rtol: float = 1e-9,
-        atol: float = 1e-9, max_segments=None) -> FitResult:
+        learning_rate: float = 1e-2, progress=None, options: IntegrationOptions | None = None,
+        solver=None, rtol=None, atol=None, max_segments=None) -> FitResult:
     r"""Fit model parameters (and initial states) to a transmission-error record.
 
     Least squares between the model's TE at the sample times and the data, with multiple
@@ -672,8 +692,11 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
       on the step and the residuals; optax: relative change of the loss).
     - `learning_rate`: for `"adam"`.
     - `progress`: `None`, `True` (print the loss at each step to stderr), or `f(step, loss)`.
-    - `solver`, `rtol`, `atol`, `max_segments`: integration (default `diffrax.Tsit5()` at
-      1e-9).
+    - `options`: an `IntegrationOptions` for the model's flow (default
+      `IntegrationOptions()`: Tsit5 at rtol = atol = 1e-9); `max_steps` there is the flow's
+      step budget per segment (`max_steps` here counts optimiser steps).
+    - `solver`, `rtol`, `atol`, `max_segments`: shorthands that override the fields of
+      `options` (None: from `options`).
 
     **Returns:** a `FitResult`.
     """
@@ -688,7 +711,7 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
     problem, u0, (ts, te, w, layout, p_eff) = _build_problem(
         model, ts, te, params, y0=y0, y0_guess=y0_guess, segments=segments,
         continuity_weight=continuity_weight, sigma=sigma, bounds=bounds,
-        observation=observation, solver=solver, rtol=rtol, atol=atol,
+        observation=observation, options=options, solver=solver, rtol=rtol, atol=atol,
         max_segments=max_segments)
     if optimizer == "levenberg-marquardt":
         u, history, converged = _run_lm(u0, problem, int(max_steps), tol, report)
@@ -720,9 +743,11 @@ def _covariance(jac, sigma2, dtheta):
 
 
 def _build_problem(model, ts, te, params, *, y0=None, y0_guess=None, segments=1,
-                   continuity_weight=100.0, sigma=None, bounds=None, observation="x", solver=None,
-                   rtol=1e-9, atol=1e-9, max_segments=None):
+                   continuity_weight=100.0, sigma=None, bounds=None, observation="x",
+                   options=None, solver=None, rtol=None, atol=None, max_segments=None):
     """Check the inputs of `fit` and build its least-squares problem and starting point."""
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol,
+                         max_segments=max_segments)
     _check_observation(observation)
     check_count("segments", segments)
     _check_positive("continuity_weight", continuity_weight)
@@ -743,8 +768,7 @@ def _build_problem(model, ts, te, params, *, y0=None, y0_guess=None, segments=1,
             raise ValueError("y0_guess is needed when y0 is fitted and observation is not 'x'")
         start_state = y0 if y0 is not None else y0_guess
         guesses = np.asarray(simulate(model, start_state, float(ts[-1]), ts=ts[layout[:-1]],
-                                      t0=float(ts[0]), solver=solver or diffrax.Tsit5(),
-                                      rtol=rtol, atol=atol, throw=False).ys)
+                                      t0=float(ts[0]), options=opts, throw=False).ys)
         guesses = np.where(np.isfinite(guesses), guesses, 0.0)
     if y0 is not None:
         y0 = np.asarray(y0, dtype=np.float64)
@@ -771,14 +795,11 @@ def _build_problem(model, ts, te, params, *, y0=None, y0_guess=None, segments=1,
         seg_te[k, :observed.size] = te[observed]
         seg_w[k, :observed.size] = w[observed]
 
-    if solver is None:
-        solver = diffrax.Tsit5()
     span = _span_periods(model, float(ts[0]), float(ts[-1]))
-    cfg = make_config(solver, rtol, atol, 100_000, max_segments, None,
-                      span_periods=span / max(n - 1, 1))
     weight_scale = float(np.median(w))
     problem = _Problem(
-        model=model, cfg=cfg, seg_ts=jnp.asarray(seg_ts), seg_te=jnp.asarray(seg_te),
+        model=model, options=opts.for_span(span / max(n - 1, 1)), seg_ts=jnp.asarray(seg_ts),
+        seg_te=jnp.asarray(seg_te),
         seg_w=jnp.asarray(seg_w), y0_fixed=None if y0 is None else jnp.asarray(y0),
         continuity_weight=jnp.asarray(continuity_weight * weight_scale), names=names,
         kinds=kinds, observation=observation)

@@ -1,7 +1,9 @@
 r"""Event-located, breakpoint-aware integration of gear models with diffrax.
 
 The one primitive is the flow map $\varphi_{t_0 \to t_1}$ of `flow`. Everything else (trajectories,
-Poincaré maps, sweeps, shooting, Lyapunov exponents, fitting) is built on it.
+Poincaré maps, sweeps, shooting, Lyapunov exponents, fitting) is built on it, through one seam:
+a `FlowState` (time, state, contact mode, status, work) stepped by `advance`, with the options
+of `gearjax.IntegrationOptions` (`gearjax/_options.py`).
 
 **How the exact model is integrated.** Time is cut into *segments*. A segment never crosses a
 time breakpoint of the mesh stiffness (it ends there) and stays in one contact mode (it ends at
@@ -32,7 +34,7 @@ through the whole flow, events included (event times are differentiated implicit
 optimistix). Reverse mode (`jax.grad`) through the outer `while_loop` is not supported by JAX;
 use forward mode (the number of parameters of these models is small).
 
-Float64 is needed for the default tolerances (1e-10): call
+Float64 is needed for the default tolerances (1e-9): call
 `jax.config.update("jax_enable_x64", True)` first.
 """
 
@@ -48,28 +50,10 @@ import optimistix as optx
 
 from ._custom_types import Array, Float, Int
 from ._models._base import AbstractGearModel
+from ._options import IntegrationOptions, _Config, merge_options
+from ._options import check_count as check_count  # re-exported: _sweep, _classify, _engine
+from ._options import check_tolerance as check_tolerance
 from ._status import Status, raise_if_failed
-
-
-def default_solver() -> diffrax.AbstractSolver:
-    """The default solver: `Kvaerno5` (L-stable ESDIRK, order 5) with a Newton root finder.
-
-    Measured on this model (benchmarks/bench_solvers.py): the Newton root finder is several times
-    faster than diffrax's default chord iteration, which freezes the Jacobian for a whole step
-    and breaks down at the kinks.
-    """
-    return diffrax.Kvaerno5(root_finder=diffrax.with_stepsize_controller_tols(optx.Newton)())
-
-
-def _needs_refinement(solver) -> bool:
-    """Whether located events should be re-integrated to (see the module documentation).
-
-    Measured on the Sato model at tol 1e-10 over 10 chaotic periods (error against the scipy
-    reference): Kvaerno5 (cubic Hermite dense output) 1.5e-5 without, 1.2e-7 with; Dopri8
-    1.6e-6 without, 1.6e-8 with; Tsit5 and Dopri5, whose dense output is accurate to the
-    method's order, 3e-9 and 6e-9 without, no better with.
-    """
-    return not isinstance(solver, (diffrax.Tsit5, diffrax.Dopri5))
 
 
 class FlowStats(eqx.Module):
@@ -90,51 +74,16 @@ class FlowStats(eqx.Module):
         return jax.tree_util.tree_map(jnp.add, self, other)
 
 
-class _Config(eqx.Module):
-    solver: diffrax.AbstractSolver
-    rtol: float = eqx.field(static=True)
-    atol: float = eqx.field(static=True)
-    max_steps: int = eqx.field(static=True)
-    max_segments: int = eqx.field(static=True)
-    refine_events: bool = eqx.field(static=True)
+def make_config(solver=None, rtol=None, atol=None, max_steps=None, max_segments=None,
+                refine_events=None, *, span_periods=1.0) -> _Config:
+    """Check integration options (before tracing) and resolve them for one flow call.
 
-
-def check_count(name, value, low=1):
-    """Raise a ValueError unless `value` is an integer >= `low` (bools are not counts)."""
-    if isinstance(value, (bool, np.bool_)) or not (isinstance(value, (int, np.integer))
-                                                   and value >= low):
-        raise ValueError(f"{name} = {value!r} is out of range; allowed: integer >= {low}")
-    return int(value)
-
-
-def check_tolerance(name, value):
-    """Raise a ValueError unless `value` is a number in (0, 1) (an rtol or atol)."""
-    if not (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and np.isfinite(value) and 0 < value < 1):
-        raise ValueError(f"{name} = {value!r} is out of range; allowed: 0 < {name} < 1")
-
-
-def make_config(solver=None, rtol=1e-10, atol=1e-10, max_steps=100_000, max_segments=None,
-                refine_events=None, *, span_periods=1.0):
-    """Validate integration options (before tracing) and bundle them."""
-    if solver is None:
-        solver = default_solver()
-    if not isinstance(solver, diffrax.AbstractSolver):
-        raise ValueError(f"solver = {solver!r} is not a diffrax solver; allowed: an instance of "
-                         "diffrax.AbstractSolver, e.g. diffrax.Tsit5()")
-    check_tolerance("rtol", rtol)
-    check_tolerance("atol", atol)
-    check_count("max_steps", max_steps)
-    if max_segments is None:
-        # Enough for every breakpoint plus ~40 contact switches per period.
-        max_segments = int(64 * max(1.0, float(span_periods)) + 64)
-    check_count("max_segments", max_segments)
-    if refine_events is not None and not isinstance(refine_events, (bool, np.bool_)):
-        raise ValueError(f"refine_events = {refine_events!r}; allowed: None, True or False")
-    if refine_events is None:
-        refine_events = _needs_refinement(solver)
-    return _Config(solver, float(rtol), float(atol), int(max_steps), int(max_segments),
-                   bool(refine_events))
+    Kept for `gearjax/_sweep.py` only, until it calls `merge_options(...).config(span)` itself;
+    then delete it. Arguments as `merge_options` (None: from `IntegrationOptions()`).
+    """
+    return merge_options(None, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
+                         max_segments=max_segments,
+                         refine_events=refine_events).config(span_periods)
 
 
 def _result_status(result) -> Int[Array, ""]:
@@ -314,47 +263,6 @@ def _flow(model: AbstractGearModel, cfg: _Config, t0, t1, y0, mode0):
     return y1, final.mode, status, final.stats
 
 
-def flow(model: AbstractGearModel, t0, t1, y0, *, solver=None, rtol=1e-10, atol=1e-10,
-         max_steps=100_000, max_segments=None, refine_events=None):
-    r"""The flow map $\varphi_{t_0 \to t_1}(y_0)$ of a gear model (exact or smoothed).
-
-    Pure JAX: jit-, vmap- and forward-mode-differentiable (`jax.jacfwd` in `y0` gives the
-    state-transition matrix; in the model's array fields, parameter sensitivities).
-
-    **Arguments:**
-
-    - `model`: a gearjax model.
-    - `t0`, `t1`: start and end times, `t1 >= t0`.
-    - `y0`: initial state `(x, v)`, shape `(2,)`.
-    - `solver`: a diffrax solver; default `default_solver()` (Kvaerno5 + Newton).
-    - `rtol`, `atol`: tolerances of the PID step-size controller.
-    - `max_steps`: step budget of each segment.
-    - `max_segments`: budget of segments (breakpoints + contact switches) in this call.
-    - `refine_events`: re-integrate to each located event (default: True except for Tsit5 and
-      Dopri5, whose dense output is accurate enough).
-
-    **Returns:** `(y1, status, stats)`: the state at `t1` (NaN if the solve failed), the status
-    (`gearjax.Status`, 0 on success) and a `FlowStats`.
-
-    Needs float64 for tolerances below ~1e-6.
-    """
-    y0 = jnp.asarray(y0)
-    span = _span_periods(model, t0, t1)
-    cfg = make_config(solver, rtol, atol, max_steps, max_segments, refine_events,
-                      span_periods=span)
-    t0 = jnp.asarray(t0, y0.dtype)
-    t1 = jnp.asarray(t1, y0.dtype)
-    return _flow_public(model, cfg, t0, t1, y0)
-
-
-@eqx.filter_jit
-def _flow_public(model, cfg, t0, t1, y0):
-    # Jitted so that eager calls do not re-trace the while loop each time (~4 s a call).
-    mode0 = model.initial_mode(jnp.asarray(t0, y0.dtype), y0)
-    y1, _, status, stats = _flow(model, cfg, t0, t1, y0, mode0)
-    return y1, status, stats
-
-
 def _is_concrete(*xs):
     return not any(isinstance(x, jax.core.Tracer) for x in xs)
 
@@ -366,24 +274,6 @@ def _span_periods(model, t0, t1) -> float:
     nu = np.max(np.asarray(model.nu))
     return max(1.0, (float(np.max(np.asarray(t1))) - float(np.min(np.asarray(t0)))) * nu
                / (2 * np.pi))
-
-
-# ---------------------------------------------------------------------------------------------
-# Trajectories
-
-
-class Solution(eqx.Module):
-    """A trajectory: states at requested times, with a status and work counters."""
-
-    ts: Float[Array, " times"]
-    ys: Float[Array, "times 2"]
-    status: Int[Array, ""]
-    stats: FlowStats
-
-    @property
-    def ok(self):
-        """`status == Status.SUCCESS` (a boolean array shaped like `status`)."""
-        return self.status == Status.SUCCESS
 
 
 def _check_state(y0, name="y0"):
@@ -410,32 +300,193 @@ def _warn_dtype(y0, rtol):
         )
 
 
-def _masked_flow(model, cfg, t, t_next, y, mode, status, stats):
-    """One step of a chain of flows that stops integrating (NaN states) after a failure.
+# ---------------------------------------------------------------------------------------------
+# The flow state and stepping
 
-    A failed member's input is replaced by zeros so that no work is spent on NaNs.
+
+class FlowState(eqx.Module):
+    """The state of a flow between calls: time, state, contact mode, status and work so far.
+
+    Start one with `FlowState.start(model, t0, y0)` and step it with `gearjax.advance`; the
+    contact mode (which flank is in contact, a model's internal index) is carried along, so a
+    chain of `advance` calls integrates exactly like one flow over the whole span (with extra
+    restarts at the intermediate times). A failed state stays failed: its `y` is NaN and later
+    `advance` calls do no work on it. A pytree: `jit`, `vmap`, `jax.jacfwd` and `lax.scan` it.
+
+    **Fields:**
+
+    - `t`: the time of the state.
+    - `y`: the state `(x, v)`, NaN after a failure.
+    - `mode`: the contact mode at `t` (the model's `initial_mode`, then what the flow found).
+    - `status`: `gearjax.Status` code, 0 while successful.
+    - `stats`: the `FlowStats` summed over every `advance` since `start`.
     """
-    failed = status != Status.SUCCESS
+
+    t: Float[Array, ""]
+    y: Float[Array, " 2"]
+    mode: Int[Array, "..."]
+    status: Int[Array, ""]
+    stats: FlowStats
+
+    @classmethod
+    def start(cls, model: AbstractGearModel, t0, y0) -> "FlowState":
+        """A fresh flow state: `y0` at `t0`, its contact mode from `model.initial_mode`.
+
+        **Arguments:**
+
+        - `model`: a gearjax model.
+        - `t0`: the start time.
+        - `y0`: the state `(x, v)`, shape `(2,)`, finite.
+
+        **Returns:** a `FlowState` with status 0 and zero work counters.
+        """
+        _check_state(y0)
+        y0 = _as_state(y0)
+        t0 = jnp.asarray(t0, y0.dtype)
+        return cls(t0, y0, jnp.asarray(model.initial_mode(t0, y0), jnp.int32),
+                   jnp.zeros((), jnp.int32), FlowStats.zeros())
+
+    @property
+    def ok(self):
+        """`status == Status.SUCCESS` (a boolean array shaped like `status`)."""
+        return self.status == Status.SUCCESS
+
+
+def _advance(model, cfg: _Config, state: FlowState, t1) -> FlowState:
+    """The masked flow of `state` to `t1` (no checks; jit/vmap/jacfwd-compatible).
+
+    A failed state is not integrated (an empty span, from zeros instead of its NaNs: no work,
+    an idle member under `vmap`); it stays failed with NaN states.
+    """
+    y = state.y
+    t1 = jnp.asarray(t1, y.dtype)
+    failed = state.status != Status.SUCCESS
     y_in = jnp.where(failed, jnp.zeros_like(y), y)
-    y1, mode1, st, sta = _flow(model, cfg, t, t_next, y_in, mode)
-    status1 = jnp.where(failed, status, st)
+    t_to = jnp.where(failed, state.t, t1)
+    y1, mode1, st, sta = _flow(model, cfg, state.t, t_to, y_in, state.mode)
+    status1 = jnp.where(failed, state.status, st).astype(jnp.int32)
     y1 = jnp.where(status1 == Status.SUCCESS, y1, jnp.nan)
-    return y1, mode1, status1, stats + sta
+    return FlowState(t1, y1, mode1, status1, state.stats + sta)
+
+
+_advance_jit = eqx.filter_jit(_advance)
+
+
+def _resolve(options, span_periods) -> _Config:
+    """`options` (IntegrationOptions or None) resolved for a call of `span_periods` periods;
+    a `_Config` (already resolved, from inside gearjax) passes through."""
+    if isinstance(options, _Config):
+        return options
+    return merge_options(options).config(span_periods)
+
+
+def advance(model: AbstractGearModel, state: FlowState, t1,
+            options: IntegrationOptions | None = None) -> FlowState:
+    r"""Integrate a `FlowState` on to time `t1` (the flow map $\varphi_{t \to t_1}$ as a step).
+
+    The contact mode is carried in the state, so stepping `start -> t_a -> t_b` equals one
+    flow `start -> t_b` whenever `t_a` is a breakpoint of the stiffness (bit for bit, tested),
+    and differs only by the extra restart at `t_a` otherwise. A failed state (status != 0) stays
+    failed: NaN state, its status kept, no work done. Pure JAX: jit-, vmap-, `lax.scan`- and
+    forward-mode-differentiable (`jax.jacfwd` in `state.y` or in the model's array fields).
+
+    **Arguments:**
+
+    - `model`: the gearjax model the state belongs to.
+    - `state`: a `FlowState` (from `FlowState.start` or an earlier `advance`).
+    - `t1`: the end time, `t1 >= state.t`.
+    - `options`: an `IntegrationOptions` (default `IntegrationOptions()`). Its `max_segments`,
+      when None, is sized by the span `t1 - state.t` if that is known before tracing, else
+      for one mesh period: inside `jit` over long spans use `options.for_span(periods)`.
+
+    **Returns:** the `FlowState` at `t1` (work counters summed).
+    """
+    if not isinstance(state, FlowState):
+        raise ValueError(f"state = {state!r} is not a FlowState; allowed: "
+                         "gearjax.FlowState.start(model, t0, y0) or the result of advance")
+    if _is_concrete(t1, state.t):
+        t1_ = np.asarray(t1, dtype=float)
+        if not (np.all(np.isfinite(t1_)) and np.all(t1_ >= np.asarray(state.t, dtype=float))):
+            raise ValueError(f"t1 = {t1!r} is out of range; allowed: finite t1 >= state.t = "
+                             f"{np.asarray(state.t).tolist()!r}")
+    cfg = _resolve(options, _span_periods(model, state.t, t1))
+    return _advance_jit(model, cfg, state, t1)
+
+
+def flow(model: AbstractGearModel, t0, t1, y0, *, options: IntegrationOptions | None = None,
+         solver=None, rtol=None, atol=None, max_steps=None, max_segments=None,
+         refine_events=None):
+    r"""The flow map $\varphi_{t_0 \to t_1}(y_0)$ of a gear model (exact or smoothed).
+
+    Pure JAX: jit-, vmap- and forward-mode-differentiable (`jax.jacfwd` in `y0` gives the
+    state-transition matrix; in the model's array fields, parameter sensitivities).
+
+    **Arguments:**
+
+    - `model`: a gearjax model.
+    - `t0`, `t1`: start and end times, `t1 >= t0`.
+    - `y0`: initial state `(x, v)`, shape `(2,)`.
+    - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
+      rtol = atol = 1e-9, the one set of defaults of gearjax). Its fields: the solver, the
+      tolerances of the PID step-size controller, `max_steps` (step budget of each segment),
+      `max_segments` (budget of segments, breakpoints + contact switches, in this call) and
+      `refine_events` (re-integrate to each located event; default: on except for Tsit5 and
+      Dopri5, whose dense output is accurate enough).
+    - `solver`, `rtol`, `atol`, `max_steps`, `max_segments`, `refine_events`: shorthands that
+      override the fields of `options` of the same name (None: from `options`).
+
+    **Returns:** `(y1, status, stats)`: the state at `t1` (NaN if the solve failed), the status
+    (`gearjax.Status`, 0 on success) and a `FlowStats`.
+
+    Needs float64 for tolerances below ~1e-6.
+    """
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
+                         max_segments=max_segments, refine_events=refine_events)
+    y0 = jnp.asarray(y0)
+    cfg = opts.config(_span_periods(model, t0, t1))
+    t0 = jnp.asarray(t0, y0.dtype)
+    t1 = jnp.asarray(t1, y0.dtype)
+    return _flow_public(model, cfg, t0, t1, y0)
+
+
+@eqx.filter_jit
+def _flow_public(model, cfg, t0, t1, y0):
+    # Jitted so that eager calls do not re-trace the while loop each time (~4 s a call).
+    state = FlowState(t0, y0, jnp.asarray(model.initial_mode(t0, y0), jnp.int32),
+                      jnp.zeros((), jnp.int32), FlowStats.zeros())
+    out = _advance(model, cfg, state, t1)
+    return out.y, out.status, out.stats
+
+
+# ---------------------------------------------------------------------------------------------
+# Trajectories
+
+
+class Solution(eqx.Module):
+    """A trajectory: states at requested times, with a status and work counters."""
+
+    ts: Float[Array, " times"]
+    ys: Float[Array, "times 2"]
+    status: Int[Array, ""]
+    stats: FlowStats
+
+    @property
+    def ok(self):
+        """`status == Status.SUCCESS` (a boolean array shaped like `status`)."""
+        return self.status == Status.SUCCESS
 
 
 @eqx.filter_jit
 def _simulate(model, cfg, y0, ts):
-    mode0 = model.initial_mode(ts[0], y0)
+    def step(state, t_next):
+        state = _advance(model, cfg, state, t_next)
+        return state, state.y
 
-    def step(carry, t_next):
-        t, y, mode, status, stats = carry
-        y1, mode1, status1, stats1 = _masked_flow(model, cfg, t, t_next, y, mode, status, stats)
-        return (t_next, y1, mode1, status1, stats1), y1
-
-    carry0 = (ts[0], y0, mode0, jnp.zeros((), jnp.int32), FlowStats.zeros())
-    (_, _, _, status, stats), ys = jax.lax.scan(step, carry0, ts[1:])
+    state0 = FlowState(ts[0], y0, jnp.asarray(model.initial_mode(ts[0], y0), jnp.int32),
+                       jnp.zeros((), jnp.int32), FlowStats.zeros())
+    final, ys = jax.lax.scan(step, state0, ts[1:])
     ys = jnp.concatenate([y0[None], ys], axis=0)
-    return Solution(ts, ys, status, stats)
+    return Solution(ts, ys, final.status, final.stats)
 
 
 def _check_times(ts, t0, t1):
@@ -457,9 +508,9 @@ def _check_times(ts, t0, t1):
                          f"[{t0!r}, {t1!r}]; {allowed}")
 
 
-def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0, rtol=1e-10, atol=1e-10,
-             solver=None, max_steps=100_000, max_segments=None, refine_events=None,
-             throw=True) -> Solution:
+def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0,
+             options: IntegrationOptions | None = None, rtol=None, atol=None, solver=None,
+             max_steps=None, max_segments=None, refine_events=None, throw=True) -> Solution:
     r"""Integrate a gear model from `t0` to `t1` and return the states at times `ts`.
 
     The exact model is integrated with every stiffness breakpoint stepped onto and every contact
@@ -474,22 +525,26 @@ def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0, rtol=1e-10, a
     - `ts`: increasing output times in `[t0, t1]`; default `[t0, t1]`. The solver restarts at
       each output time (outputs are exact, not interpolated).
     - `t0`: initial time (default 0).
-    - `rtol`, `atol`: tolerances (default 1e-10, the paper used 1e-9 to 1e-12).
-    - `solver`: any diffrax solver; default Kvaerno5 with a Newton root finder (implicit, like
-      the Gear method of the paper). `diffrax.Tsit5()` or `diffrax.Dopri8()` are faster here.
-    - `max_steps`, `max_segments`, `refine_events`: see `flow`.
+    - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
+      rtol = atol = 1e-9, the loosest tolerance of the paper, which used 1e-9 to 1e-12); see
+      `flow`. An implicit solver such as `diffrax.Kvaerno5` (like the paper's Gear method)
+      works too; the models are not stiff, so it is slower.
+    - `rtol`, `atol`, `solver`, `max_steps`, `max_segments`, `refine_events`: shorthands that
+      override the fields of `options` of the same name (None: from `options`).
     - `throw`: raise `SolveFailedError` if the solve fails (only outside `jit`/`vmap`); with
       `throw=False` failed states are NaN and `status` says why.
 
     **Returns:** a `Solution` with `ts`, `ys` (float64 with x64 enabled), `status`, `stats`.
     """
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
+                         max_segments=max_segments, refine_events=refine_events)
     if _is_concrete(t0) and not np.isfinite(t0):
         raise ValueError(f"t0 = {t0!r} is not finite; allowed: a finite time t0 < t1")
     if not isinstance(t1, jax.core.Tracer) and not (np.isfinite(t1) and t1 > t0):
         raise ValueError(f"t1 = {t1!r} is out of range; allowed: t1 > t0 = {t0!r}")
     _check_state(y0)
     y0 = _as_state(y0)
-    _warn_dtype(y0, rtol)
+    _warn_dtype(y0, opts.rtol)
     prepend = False
     if ts is None:
         ts = jnp.stack([jnp.asarray(t0, y0.dtype), jnp.asarray(t1, y0.dtype)])
@@ -502,9 +557,7 @@ def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0, rtol=1e-10, a
             ts = jnp.concatenate([jnp.asarray([t0], y0.dtype), ts])
     span = _span_periods(model, t0, t1)
     per_call = span / max(int(ts.shape[0]) - 1, 1)
-    cfg = make_config(solver, rtol, atol, max_steps, max_segments, refine_events,
-                      span_periods=per_call)
-    sol = _simulate(model, cfg, y0, ts)
+    sol = _simulate(model, opts.config(per_call), y0, ts)
     if prepend:
         sol = Solution(sol.ts[1:], sol.ys[1:], sol.status, sol.stats)
     if throw and _is_concrete(sol.status):
@@ -531,35 +584,40 @@ class PoincareSection(eqx.Module):
 
 
 def poincare_points(model, cfg, y0, n_transient, n_record, every=1, t0=0.0):
-    """Pure function behind `poincare` (no checks): returns `PoincareSection`; vmappable."""
+    """Pure function behind `poincare` (no checks): returns `PoincareSection`; vmappable.
+
+    `cfg`: an `IntegrationOptions` resolved for one section period (`options.for_span(every)`)
+    or the private `_Config` of `IntegrationOptions.config`.
+    """
     dtype = y0.dtype
     section = model.period * every
-    mode0 = model.initial_mode(jnp.asarray(t0, dtype), y0)
+    t0 = jnp.asarray(t0, dtype)
+    cfg = _resolve(cfg, every)
 
-    def advance(carry, i):
-        y1, mode1, status1, stats1 = _masked_flow(model, cfg, t0 + i * section,
-                                                  t0 + (i + 1) * section, *carry)
-        return (y1, mode1, status1, stats1), y1
+    def step(state, i):
+        state = _advance(model, cfg, state, t0 + (i + 1) * section)
+        return state, state.y
 
-    carry = (y0, mode0, jnp.zeros((), jnp.int32), FlowStats.zeros())
-    carry = jax.lax.fori_loop(
-        0, n_transient, lambda i, c: advance(c, jnp.asarray(i).astype(dtype))[0], carry
+    state = FlowState(t0, y0, jnp.asarray(model.initial_mode(t0, y0), jnp.int32),
+                      jnp.zeros((), jnp.int32), FlowStats.zeros())
+    state = jax.lax.fori_loop(
+        0, n_transient, lambda i, s: step(s, jnp.asarray(i).astype(dtype))[0], state
     )
-    first = carry[0]
+    first = state.y
     idx = (n_transient + jnp.arange(n_record - 1)).astype(dtype)
-    carry, ys = jax.lax.scan(advance, carry, idx)
+    state, ys = jax.lax.scan(step, state, idx)
     ys = jnp.concatenate([first[None], ys], axis=0)
     ts = t0 + (n_transient + jnp.arange(n_record)).astype(dtype) * section
-    _, _, status, stats = carry
-    return PoincareSection(ts, ys, status, stats)
+    return PoincareSection(ts, ys, state.status, state.stats)
 
 
 _poincare_jit = eqx.filter_jit(poincare_points)
 
 
 def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, every: int = 1,
-             t0: float = 0.0, rtol=1e-10, atol=1e-10, solver=None, max_steps=100_000,
-             max_segments=None, refine_events=None, throw=True) -> PoincareSection:
+             t0: float = 0.0, options: IntegrationOptions | None = None, rtol=None, atol=None,
+             solver=None, max_steps=None, max_segments=None, refine_events=None,
+             throw=True) -> PoincareSection:
     r"""Stroboscopic Poincaré section of a gear model.
 
     Returns the states at $t = t_0 + (n_{transient} + i)\,pT$, $i = 0, \dots, n_{record}-1$,
@@ -574,22 +632,24 @@ def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, e
     - `n_transient`: section periods discarded first (>= 0).
     - `n_record`: section points returned (>= 1).
     - `every`: mesh periods per section period (>= 1).
-    - the integration options of `simulate`.
+    - `options`, `rtol`, `atol`, `solver`, `max_steps`, `max_segments`, `refine_events`: the
+      integration options, as in `simulate`.
+    - `throw`: raise `SolveFailedError` on failure (outside `jit`), as in `simulate`.
 
     **Returns:** a `PoincareSection` with `ts` `(n_record,)`, `ys` `(n_record, 2)`, `status`,
     `stats`. Failed solves give NaN points and a nonzero status.
     """
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
+                         max_segments=max_segments, refine_events=refine_events)
     for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 1),
                           ("every", every, 1)):
         check_count(name, val, lo)
     _check_state(y0)
     y0 = _as_state(y0)
-    _warn_dtype(y0, rtol)
-    cfg = make_config(solver, rtol, atol, max_steps, max_segments, refine_events,
-                      span_periods=every)
+    _warn_dtype(y0, opts.rtol)
     # t0 and n_transient are traced (no recompilation when they change); n_record sets a shape.
-    sec = _poincare_jit(model, cfg, y0, jnp.asarray(n_transient), int(n_record), int(every),
-                        jnp.asarray(t0, y0.dtype))
+    sec = _poincare_jit(model, opts.config(every), y0, jnp.asarray(n_transient), int(n_record),
+                        int(every), jnp.asarray(t0, y0.dtype))
     if throw and _is_concrete(sec.status):
         raise_if_failed(sec.status, "poincare")
     return sec

@@ -15,13 +15,13 @@ $x'' + 2\zeta x' + F(t, x) = \dots$, whose Jacobian has trace $-2\zeta$ everywhe
 $\sum_i \lambda_i = -2\zeta$ exactly; it is a check of the tangent maps, not of convergence.
 
 **Tangent maps.** For gear models the one-period map is the event-located flow of
-`gearjax._integrate._flow` and $J_k$ is `jax.jacfwd` of it (forward mode through the
-segments, events included). The exact model's vector field is continuous across every
-contact switch and the rectangular stiffness jumps at fixed times, so the saltation matrices
-are the identity and no correction is needed. The contact mode is carried from one period to
-the next. For a plain vector field $f(t, y, \text{args})$, each interval is one `diffeqsolve`
-and $J_k$ is `jax.jacfwd` of it; diffrax stops gradients through the step-size controller, so
-the tangent is the same Runge-Kutta method applied to the variational equation on the primal's
+`gearjax.advance` (a `FlowState` carrying the contact mode from one period to the next) and
+$J_k$ is `jax.jacfwd` of it (forward mode through the segments, events included). The exact
+model's vector field is continuous across every contact switch and the rectangular stiffness
+jumps at fixed times, so the saltation matrices are the identity and no correction is needed.
+For a plain vector field $f(t, y, \text{args})$, each interval is one `diffeqsolve` and $J_k$
+is `jax.jacfwd` of it; diffrax stops gradients through the step-size controller, so the
+tangent is the same Runge-Kutta method applied to the variational equation on the primal's
 steps.
 
 **Convergence estimate.** The $N$ intervals are cut into `n_blocks` consecutive blocks of
@@ -42,17 +42,18 @@ import numpy as np
 
 from ._custom_types import Array, Float, Int
 from ._integrate import (
+    FlowState,
     FlowStats,
     _as_state,
     _check_state,
     _is_concrete,
-    _masked_flow,
     _result_status,
     _warn_dtype,
+    advance,
     check_count,
-    make_config,
 )
 from ._models._base import AbstractGearModel
+from ._options import IntegrationOptions, merge_options
 from ._status import Status, raise_if_failed
 
 
@@ -121,25 +122,23 @@ def _finish(logs, status, tau, n_blocks) -> LyapunovResult:
 # gear models
 
 
-def _period_step(model, cfg, t, y, mode, status):
-    """One mesh period of the flow without tangents, skipping members that already failed."""
-    y1, mode1, status1, _ = _masked_flow(model, cfg, t, t + model.period, y, mode, status,
-                                         FlowStats.zeros())
-    return y1, mode1, status1
-
-
 def _gear_transient(model, cfg, y0, mode0, n_transient, t0):
     """`n_transient` mesh periods without tangents; returns `(y, mode, status, stats)`. Period
-    boundaries are `t0 + iT` as in `poincare_points` (the same floating-point times)."""
+    boundaries are `t0 + iT` as in `poincare_points` (the same floating-point times).
+
+    (The `(y, mode, ...)` arguments and results are those `gearjax/_sweep.py` calls with;
+    inside, the mode rides in a `FlowState`.)"""
     dtype = y0.dtype
     period = model.period
 
-    def body(i, c):
+    def body(i, state):
         i = jnp.asarray(i).astype(dtype)
-        return _masked_flow(model, cfg, t0 + i * period, t0 + (i + 1) * period, *c)
+        return advance(model, state, t0 + (i + 1) * period, cfg)
 
-    carry0 = (y0, mode0, jnp.zeros((), jnp.int32), FlowStats.zeros())
-    return jax.lax.fori_loop(0, n_transient, body, carry0)
+    state0 = FlowState(jnp.asarray(t0, dtype), y0, mode0, jnp.zeros((), jnp.int32),
+                       FlowStats.zeros())
+    state = jax.lax.fori_loop(0, n_transient, body, state0)
+    return state.y, state.mode, state.status, state.stats
 
 
 def _gear_tangent_stage(model, cfg, y, mode, status, stats, n_first, n_periods, t0):
@@ -151,22 +150,23 @@ def _gear_tangent_stage(model, cfg, y, mode, status, stats, n_first, n_periods, 
     n = y.shape[0]
 
     def body(carry, i):
-        y, mode, Q, status, stats = carry
+        state, Q = carry
 
         def one_period(z):
-            out = _masked_flow(model, cfg, t0 + i * period, t0 + (i + 1) * period, z, mode,
-                               status, stats)
-            return out[0], out
+            out = advance(model, eqx.tree_at(lambda s: s.y, state, z), t0 + (i + 1) * period,
+                          cfg)
+            return out.y, out
 
-        J, (y1, mode1, status1, stats1) = jax.jacfwd(one_period, has_aux=True)(y)
+        J, new = jax.jacfwd(one_period, has_aux=True)(state.y)
         Q1, logs = _qr_logs(J, Q)
-        Q1 = jnp.where(status1 == Status.SUCCESS, Q1, jnp.eye(n, dtype=dtype))
-        return (y1, mode1, Q1, status1, stats1), (logs, y)
+        Q1 = jnp.where(new.ok, Q1, jnp.eye(n, dtype=dtype))
+        return (new, Q1), (logs, state.y)
 
     idx = (n_first + jnp.arange(n_periods)).astype(dtype)
-    carry0 = (y, mode, jnp.eye(n, dtype=dtype), status, stats)
-    carry, (logs, ys) = jax.lax.scan(body, carry0, idx)
-    return logs, ys, carry
+    t_first = jnp.asarray(t0, dtype) + jnp.asarray(n_first).astype(dtype) * period
+    carry0 = (FlowState(t_first, y, mode, status, stats), jnp.eye(n, dtype=dtype))
+    (state, Q), (logs, ys) = jax.lax.scan(body, carry0, idx)
+    return logs, ys, (state.y, state.mode, Q, state.status, state.stats)
 
 
 def _gear_run(model, cfg, y0, n_transient, n_periods, n_blocks, t0):
@@ -174,8 +174,8 @@ def _gear_run(model, cfg, y0, n_transient, n_periods, n_blocks, t0):
     with `carry = (y, mode, Q, status, stats)` at the end."""
     dtype = y0.dtype
     t0 = jnp.asarray(t0, dtype)
-    mode0 = model.initial_mode(t0, y0)
-    y, mode, status, stats = _gear_transient(model, cfg, y0, mode0, n_transient, t0)
+    start = FlowState.start(model, t0, y0)
+    y, mode, status, stats = _gear_transient(model, cfg, y0, start.mode, n_transient, t0)
     logs, ys, carry = _gear_tangent_stage(model, cfg, y, mode, status, stats, n_transient,
                                           n_periods, t0)
     return _finish(logs, carry[3], model.period, n_blocks), ys, carry
@@ -185,7 +185,7 @@ def lyapunov_points(model: AbstractGearModel, cfg, y0, n_transient: int, n_perio
                     n_blocks: int = 10, t0=0.0) -> LyapunovResult:
     """Pure function behind `lyapunov_spectrum` for gear models (no checks); vmappable.
 
-    `cfg` comes from `gearjax._integrate.make_config` (call it outside `jit`); `n_periods` and
+    `cfg` is an `IntegrationOptions` (from `merge_options`, outside `jit`); `n_periods` and
     `n_blocks` are static Python integers (they set shapes); `n_transient` and `t0` may be
     traced.
     """
@@ -223,9 +223,10 @@ def lyapunov_points_ode(f, cfg, y0, args, period, n_transient: int, n_periods: i
                         n_blocks: int = 10, t0=0.0) -> LyapunovResult:
     """Pure function behind `lyapunov_spectrum` for a vector field `f(t, y, args)`; vmappable.
 
-    `cfg` comes from `make_config` (only its solver, tolerances and `max_steps` are used, the
-    latter per interval); `period` is the re-orthonormalisation interval; `period`,
-    `n_transient` and `t0` may be traced, `n_periods` and `n_blocks` are static.
+    `cfg` is an `IntegrationOptions` or its resolved `_Config` (only the solver, the tolerances
+    and `max_steps` are used, the latter per interval); `period` is the re-orthonormalisation
+    interval; `period`, `n_transient` and `t0` may be traced, `n_periods` and `n_blocks` are
+    static.
     """
     dtype = y0.dtype
     n = y0.shape[0]
@@ -276,24 +277,10 @@ _ode_jit = eqx.filter_jit(lyapunov_points_ode)
 # public entry point
 
 
-def default_gear_solver() -> diffrax.AbstractSolver:
-    """Default solver of `lyapunov_spectrum` for gear models: `Tsit5` (with event polishing).
-
-    Measured on `SatoModel(0.08, 1.5, 3.5, 1, 7)`, tol 1e-10, one period with tangents: Tsit5
-    0.5 ms, Dopri8 1.2 ms, Kvaerno5 + Newton 4.1 ms.
-    """
-    return diffrax.Tsit5()
-
-
-def default_ode_solver() -> diffrax.AbstractSolver:
-    """Default solver of `lyapunov_spectrum` for plain vector fields: `Dopri8`."""
-    return diffrax.Dopri8()
-
-
 def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None, period=None,
-                      t0: float = 0.0, rtol=1e-10, atol=1e-10, solver=None, n_blocks: int = 10,
-                      max_steps: int = 100_000, max_segments=None, refine_events=True,
-                      throw=True) -> LyapunovResult:
+                      t0: float = 0.0, options: IntegrationOptions | None = None, rtol=None,
+                      atol=None, solver=None, n_blocks: int = 10, max_steps=None,
+                      max_segments=None, refine_events=None, throw=True) -> LyapunovResult:
     r"""The Lyapunov spectrum of a gear model or of any ODE, per unit time (Benettin's method).
 
     $$\lambda_i = \lim_{N\to\infty}\frac{1}{N\tau}\sum_{k<N}\ln|(R_k)_{ii}|,\qquad
@@ -315,22 +302,24 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
     - `period`: the interval $\tau > 0$ for a vector field (required); must be None for a gear
       model (the mesh period is used).
     - `t0`: initial time.
-    - `rtol`, `atol`: step-size controller tolerances.
-    - `solver`: a diffrax solver; default `Tsit5` for gear models (several times faster than
-      the implicit default of `flow` here, see `default_gear_solver`), `Dopri8` for vector
-      fields.
+    - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
+      rtol = atol = 1e-9, for gear models and vector fields alike). `max_steps` is the step
+      budget per interval (per segment for a gear model); `max_segments` and `refine_events`
+      apply to gear models only (see `gearjax.flow`). Event polishing (`refine_events=True`)
+      makes the tangents of an explicit solver more accurate: without it Tsit5's err by ~2e-7
+      per period (the event state is read off the interpolant), with it by ~5e-10.
+    - `rtol`, `atol`, `solver`, `max_steps`, `max_segments`, `refine_events`: shorthands that
+      override the fields of `options` of the same name (None: from `options`).
     - `n_blocks`: blocks of the convergence estimate (>= 1; capped at `n_periods`; with
       fewer than two blocks `spread` is NaN).
-    - `max_steps`: step budget per interval (per segment for a gear model).
-    - `max_segments`, `refine_events`: gear models only, see `gearjax.flow`. Event polishing
-      is on by default: without it, explicit solvers' tangents err by ~2e-7 per period (the
-      event state is read off the interpolant), with it by ~5e-10.
     - `throw`: raise `SolveFailedError` on failure (outside `jit`); with `throw=False` the
       result holds NaN and the status.
 
     **Returns:** a `LyapunovResult` (`exponents` sorted descending, `spread`, `running`,
     `status`, `sum`).
     """
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
+                         max_segments=max_segments, refine_events=refine_events)
     n_transient = check_count("n_transient", n_transient, 0)
     n_periods = check_count("n_periods", n_periods)
     n_blocks = check_count("n_blocks", n_blocks)
@@ -346,12 +335,10 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
         y0 = _as_state(y0)
         if y0.shape != (2,):
             raise ValueError(f"y0 must have shape (2,) = (x, v); got shape {y0.shape}")
-        _warn_dtype(y0, rtol)
-        cfg = make_config(default_gear_solver() if solver is None else solver, rtol, atol,
-                          max_steps, max_segments, refine_events)
+        _warn_dtype(y0, opts.rtol)
         # n_transient and t0 traced: no recompilation when they change.
-        result = _gear_jit(system, cfg, y0, jnp.asarray(n_transient), n_periods, n_blocks,
-                           jnp.asarray(t0, y0.dtype))
+        result = _gear_jit(system, opts.for_span(1), y0, jnp.asarray(n_transient), n_periods,
+                           n_blocks, jnp.asarray(t0, y0.dtype))
     elif callable(system):
         if period is None:
             raise ValueError(
@@ -379,10 +366,8 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
                 f"system(t, y, args) must return an array shaped like y0 {y0.shape}; got "
                 f"{getattr(out, 'shape', type(out))}"
             )
-        _warn_dtype(y0, rtol)
-        cfg = make_config(default_ode_solver() if solver is None else solver, rtol, atol,
-                          max_steps)
-        result = _ode_jit(system, cfg, y0, args, jnp.asarray(period, y0.dtype),
+        _warn_dtype(y0, opts.rtol)
+        result = _ode_jit(system, opts.config(), y0, args, jnp.asarray(period, y0.dtype),
                           jnp.asarray(n_transient), n_periods, n_blocks, jnp.asarray(t0, y0.dtype))
     else:
         raise ValueError(

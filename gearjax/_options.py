@@ -120,8 +120,8 @@ class IntegrationOptions(eqx.Module):
                     raise ValueError(f"{e} or None (the default)") from None
         if self.refine_events is not None and not isinstance(self.refine_events,
                                                              (bool, np.bool_)):
-            raise ValueError(f"refine_events = {self.refine_events!r}; allowed: None (by "
-                             "solver), True or False")
+            raise ValueError(f"refine_events = {self.refine_events!r}; allowed: None, True or "
+                             "False (None: by solver)")
 
     def replace(self, **changes) -> "IntegrationOptions":
         """A copy with the given fields changed (and checked again).

@@ -21,6 +21,7 @@ from ._integrate import poincare, simulate
 from ._models._base import dynamic_load
 from ._models.muller import MullerModel
 from ._models.sato import SatoModel
+from ._options import IntegrationOptions, merge_options
 
 _COMMON = dict(nu=1.5, B=3.5, B0=1.0, theta=0.0)
 
@@ -220,8 +221,8 @@ def _model_fields(model):
 
 
 def paper_figures(out_dir, *, n_transient=300, n_record=2000, n_phase=40, samples_per_period=64,
-                  rtol=1e-10, atol=1e-10, solver=None, cases=PAPER_CASES, progress=True,
-                  chunk=250):
+                  options: IntegrationOptions | None = None, rtol=None, atol=None, solver=None,
+                  cases=PAPER_CASES, progress=True, chunk=250):
     """Compute and write the paper's Figs. 1-8 (and the other sets of MODELS.md §1 and §3).
 
     **Arguments:**
@@ -232,8 +233,10 @@ def paper_figures(out_dir, *, n_transient=300, n_record=2000, n_phase=40, sample
     - `n_record`: Poincaré points per case (per coarsest section: times `record_fraction`).
     - `n_phase`: mesh periods of trajectory shown in the phase plane and load panels.
     - `samples_per_period`: trajectory samples per mesh period.
-    - `rtol`, `atol`: integrator tolerances (the paper: 1e-9 to 1e-12).
-    - `solver`: a diffrax solver (default: `gearjax.default_solver()`, Kvaerno5).
+    - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
+      rtol = atol = 1e-9, the loosest tolerance of the paper, which used 1e-9 to 1e-12).
+    - `rtol`, `atol`, `solver`: shorthands that override the fields of `options` (None: from
+      `options`).
     - `cases`: `PaperCase`s or their names (default all: `SATO_CASES + MULLER_CASES`).
     - `progress`: show a tqdm progress bar.
     - `chunk`: section points per compiled call (the progress bar's step).
@@ -248,6 +251,7 @@ def paper_figures(out_dir, *, n_transient=300, n_record=2000, n_phase=40, sample
     """
     from tqdm.auto import tqdm
 
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol)
     cases = select_cases(cases)
     for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 1),
                           ("n_phase", n_phase, 1), ("samples_per_period", samples_per_period, 1),
@@ -255,7 +259,7 @@ def paper_figures(out_dir, *, n_transient=300, n_record=2000, n_phase=40, sample
         if isinstance(val, bool) or not (isinstance(val, (int, np.integer)) and val >= lo):
             raise ValueError(f"{name} = {val!r} is out of range; allowed: integer >= {lo}")
     os.makedirs(out_dir, exist_ok=True)
-    kw = dict(rtol=rtol, atol=atol, solver=solver)
+    kw = dict(options=opts)
     plans = []
     for case in cases:
         coarse = max(case.sections)
@@ -298,7 +302,8 @@ def paper_figures(out_dir, *, n_transient=300, n_record=2000, n_phase=40, sample
             os.path.join(out_dir, f"{case.name}.npz"),
             poincare=sections[case.sections[0]], t=np.asarray(traj.ts), y=ys, load=load,
             **extra, **_model_fields(model), model=type(model).__name__,
-            sections=np.asarray(case.sections), rtol=rtol, atol=atol, n_transient=n_trans,
+            sections=np.asarray(case.sections), rtol=opts.rtol, atol=opts.atol,
+            solver=type(opts.solver).__name__, n_transient=n_trans,
         )
         _plot_case(case, model, sections, np.asarray(traj.ts), ys, load,
                    os.path.join(out_dir, f"{case.name}.png"))

@@ -33,8 +33,8 @@ independent scipy integration for orbits that cross the contact switches. (Smoot
 $C^\infty$ and need no discussion.)
 
 The Newton tolerance must be looser than the ODE tolerance (a residual below the integration
-error cannot be reached; see the field notes): the default is `newton_tol = 1e-8` on
-`rtol = atol = 1e-10`.
+error cannot be reached; see the field notes): the default is `newton_tol = 1e-8` on the
+default `rtol = atol = 1e-9` of `IntegrationOptions`.
 """
 
 import warnings
@@ -46,8 +46,9 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from ._custom_types import Array, Bool, Float, Int
-from ._integrate import _flow, check_count, check_tolerance, make_config
+from ._integrate import FlowState, advance, check_count
 from ._models._base import AbstractGearModel
+from ._options import IntegrationOptions, merge_options
 from ._status import Status, raise_if_failed
 
 __all__ = ["ConvergenceError", "PeriodicOrbit", "find_periodic_orbit", "floquet_multipliers"]
@@ -115,10 +116,12 @@ class _Linearisation(eqx.Module):
     status: Int[Array, ""]
 
 
-def linearise(model, cfg, Y, periods: int, param=None, value=None, with_param=False):
+def linearise(model, options, Y, periods: int, param=None, value=None, with_param=False):
     """Residual of multiple shooting, its Jacobian in `Y` and (optionally) in the parameter.
 
-    `Y` has shape `(m, 2)`: the states at $t_i = i\\,pT/m$. Forward-mode AD through `_flow`.
+    `Y` has shape `(m, 2)`: the states at $t_i = i\\,pT/m$. Forward-mode AD through
+    `gearjax.advance`; `options` is an `IntegrationOptions` sized for one segment
+    (`options.for_span(periods / m)`, before tracing).
     """
     m = Y.shape[0]
     dtype = Y.dtype
@@ -130,9 +133,8 @@ def linearise(model, cfg, Y, periods: int, param=None, value=None, with_param=Fa
         span = periods * mod.period
         t0 = span * (i / m)
         t1 = span * ((i + 1) / m)
-        mode0 = mod.initial_mode(t0, y)
-        y1, _, status, _ = _flow(mod, cfg, t0, t1, y, mode0)
-        return y1, (y1, status)
+        end = advance(mod, FlowState.start(mod, t0, y), t1, options)
+        return end.y, (end.y, end.status)
 
     if param is None:
         value = jnp.zeros((), dtype)
@@ -251,7 +253,7 @@ def _history_size(max_iter: int) -> int:
     return 64 * ((max_iter + 64) // 64)
 
 
-def _newton(model, cfg, Y0, tol, periods: int, max_iter, history_size: int):
+def _newton(model, options, Y0, tol, periods: int, max_iter, history_size: int):
     """Damped Newton on the multiple-shooting residual; pure and jit/vmap-compatible.
 
     Backtracking halves the step until the residual norm decreases (at most `_MAX_HALVINGS`
@@ -280,7 +282,7 @@ def _newton(model, cfg, Y0, tol, periods: int, max_iter, history_size: int):
     def body(s):
         first = s.k < 0
         Yt = s.Y + s.alpha * s.delta
-        lt = linearise(model, cfg, Yt, periods)
+        lt = linearise(model, options, Yt, periods)
         r_old = jnp.linalg.norm(s.lin.residual)
         rt = jnp.linalg.norm(lt.residual)
         good = (lt.status == Status.SUCCESS) & jnp.isfinite(rt)
@@ -309,8 +311,8 @@ def _newton(model, cfg, Y0, tol, periods: int, max_iter, history_size: int):
 
 
 @eqx.filter_jit
-def _shoot(model, cfg, Y0, tol, periods: int, max_iter, history_size: int):
-    Y, lin, k, history, converged = _newton(model, cfg, Y0, tol, periods, max_iter,
+def _shoot(model, options, Y0, tol, periods: int, max_iter, history_size: int):
+    Y, lin, k, history, converged = _newton(model, options, Y0, tol, periods, max_iter,
                                             history_size)
     M = monodromy_from_blocks(lin.blocks)
     mu = floquet_multipliers(M)
@@ -332,31 +334,25 @@ def _shoot(model, cfg, Y0, tol, periods: int, max_iter, history_size: int):
 
 
 @eqx.filter_jit
-def _initial_segments(model, cfg, y0, periods: int, segments: int):
+def _initial_segments(model, options, y0, periods: int, segments: int):
     """States at $t_i = i\\,pT/m$ obtained by integrating the guess `y0` forward."""
     span = periods * model.period
     dtype = y0.dtype
 
-    def step(carry, i):
-        y, mode, status = carry
-        t0 = span * (i / segments)
-        t1 = span * ((i + 1) / segments)
-        y1, mode1, st, _ = _flow(model, cfg, t0, t1, y, mode)
-        st = jnp.maximum(status, st)
-        return (y1, mode1, st), y
+    def step(state, i):
+        return advance(model, state, span * ((i + 1) / segments), options), state.y
 
-    mode0 = model.initial_mode(jnp.zeros((), dtype), y0)
     idx = jnp.arange(segments).astype(dtype)
-    (_, _, status), ys = jax.lax.scan(step, (y0, mode0, jnp.zeros((), jnp.int32)), idx)
-    return ys, status
+    final, ys = jax.lax.scan(step, FlowState.start(model, jnp.zeros((), dtype), y0), idx)
+    return ys, final.status
 
 
-def check_shooting_options(periods, segments, newton_tol, max_iter, rtol, atol):
+def check_shooting_options(periods, segments, newton_tol, max_iter,
+                           options: IntegrationOptions):
     """Validate the options shared by shooting and continuation (before tracing)."""
     for name, val in (("periods", periods), ("segments", segments), ("max_iter", max_iter)):
         check_count(name, val)
-    check_tolerance("rtol", rtol)
-    check_tolerance("atol", atol)
+    rtol, atol = options.rtol, options.atol
     if not (isinstance(newton_tol, (int, float)) and np.isfinite(newton_tol)
             and 0 < newton_tol < 1):
         raise ValueError(
@@ -382,10 +378,10 @@ def _as_guess(y0_guess, segments):
 
 
 def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
-                        segments: int = 1, rtol: float = 1e-10, atol: float = 1e-10,
-                        solver=None, newton_tol: float = 1e-8, max_iter: int = 50,
-                        max_steps: int = 100_000, max_segments=None, refine_events=None,
-                        throw: bool = True) -> PeriodicOrbit:
+                        segments: int = 1, options: IntegrationOptions | None = None,
+                        rtol=None, atol=None, solver=None, newton_tol: float = 1e-8,
+                        max_iter: int = 50, max_steps=None, max_segments=None,
+                        refine_events=None, throw: bool = True) -> PeriodicOrbit:
     r"""Find a period-`periods` orbit by (multiple) shooting with Newton's method.
 
     Solves $\varphi_{0 \to pT}(y) = y$, $T = 2\pi/\nu$, for the state $y$ on the stroboscopic
@@ -413,8 +409,11 @@ def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
       are then obtained by integrating it), or all segment states, shape `(segments, 2)`.
     - `periods`: $p$, the period of the orbit in mesh periods.
     - `segments`: $m$, the number of shooting segments.
-    - `rtol`, `atol`, `solver`, `max_steps`, `max_segments`, `refine_events`: integration
-      options, see `gearjax.flow`.
+    - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
+      rtol = atol = 1e-9); see `gearjax.flow`. `max_segments`, when None, is sized for one
+      segment of $pT/m$.
+    - `rtol`, `atol`, `solver`, `max_steps`, `max_segments`, `refine_events`: shorthands that
+      override the fields of `options` of the same name (None: from `options`).
     - `newton_tol`: Newton tolerance; keep it well above the integration tolerances.
     - `max_iter`: maximum number of Newton iterations.
     - `throw`: raise `ConvergenceError` (Newton did not converge) or `SolveFailedError` (an
@@ -423,23 +422,24 @@ def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
     **Returns:** a `PeriodicOrbit` (state, monodromy matrix, Floquet multipliers, stability,
     residual, Newton history, convergence flag, status).
     """
-    check_shooting_options(periods, segments, newton_tol, max_iter, rtol, atol)
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
+                         max_segments=max_segments, refine_events=refine_events)
+    check_shooting_options(periods, segments, newton_tol, max_iter, opts)
     guess, full = _as_guess(y0_guess, segments)
     if not np.all(np.isfinite(guess)):
         raise ValueError(f"y0_guess = {guess.tolist()} is not finite; allowed: finite states")
     dtype = jnp.result_type(model.nu)
-    cfg = make_config(solver, rtol, atol, max_steps, max_segments, refine_events,
-                      span_periods=periods / segments)
+    opts = opts.for_span(periods / segments)
     if full:
         Y0 = jnp.asarray(guess, dtype)
     elif segments == 1:
         Y0 = jnp.asarray(guess, dtype)[None]
     else:
-        Y0, st = _initial_segments(model, cfg, jnp.asarray(guess, dtype), int(periods),
+        Y0, st = _initial_segments(model, opts, jnp.asarray(guess, dtype), int(periods),
                                    int(segments))
         if int(st) != Status.SUCCESS and throw:
             raise_if_failed(st, "find_periodic_orbit (integrating the initial guess)")
-    orbit = _shoot(model, cfg, Y0, jnp.asarray(newton_tol, dtype), int(periods),
+    orbit = _shoot(model, opts, Y0, jnp.asarray(newton_tol, dtype), int(periods),
                    jnp.asarray(max_iter, jnp.int32), _history_size(int(max_iter)))
     if throw:
         if int(orbit.status) != Status.SUCCESS:

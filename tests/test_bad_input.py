@@ -70,7 +70,8 @@ def test_simulate_bad_refine_events():
 
 
 @pytest.mark.parametrize("name", ["rtol", "atol"])
-@pytest.mark.parametrize("value", [-1e-9, 0.0, 1.0, np.nan, None])
+# (None is not bad: a shorthand left at None comes from the options, tests/test_options.py.)
+@pytest.mark.parametrize("value", [-1e-9, 0.0, 1.0, np.nan, "1e-9"])
 def test_simulate_bad_tolerances(name, value):
     with pytest.raises(ValueError, match=rf"{name} = {value!r} is out of range; allowed: "
                                          rf"0 < {name} < 1"):
@@ -223,7 +224,7 @@ def test_continuation_bad_options(orbit, kwargs, match):
         (dict(newton_tol=-1e-8), r"newton_tol = -1e-08 is out of range; allowed: 0 < newton_tol"),
         (dict(newton_tol=np.nan), r"newton_tol = nan is out of range"),
         (dict(rtol=-1e-10), r"rtol = -1e-10 is out of range; allowed: 0 < rtol < 1"),
-        (dict(atol=None), r"atol = None is out of range; allowed: 0 < atol < 1"),
+        (dict(atol=1.0), r"atol = 1\.0 is out of range; allowed: 0 < atol < 1"),
         (dict(rtol="1e-9"), r"rtol = '1e-9' is out of range; allowed: 0 < rtol < 1"),
         (dict(max_steps=0), r"max_steps = 0 is out of range; allowed: integer >= 1"),
     ],

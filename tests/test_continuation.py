@@ -42,13 +42,16 @@ from gearjax._shooting import find_periodic_orbit
 matplotlib.use("Agg")
 
 SOLVER = diffrax.Tsit5()
+# Tsit5 at rtol = atol = 1e-10, the tolerance these tests were written for (the defaults,
+# gj.IntegrationOptions(), are Tsit5 at 1e-9).
+OPTIONS = gj.IntegrationOptions(solver=SOLVER, rtol=1e-10, atol=1e-10)
 FOLD_SET = dict(zeta=0.05, B=0.2, B0=1.0, eta=50.0, stiffness="trapezoidal")
 PAPER = dict(nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="trapezoidal")
 
 
 def attractor(model, y0):
     """Eight consecutive Poincare points after 300 periods (the shape used in all tests)."""
-    return np.asarray(gj.poincare(model, jnp.asarray(y0), 300, 8, solver=SOLVER).ys)
+    return np.asarray(gj.poincare(model, jnp.asarray(y0), 300, 8, options=OPTIONS).ys)
 
 
 def period_of(points, tol=1e-6):
@@ -107,9 +110,9 @@ def assert_reference_period_doubling(base, param, value, y, periods, delta=1e-4)
 @pytest.fixture(scope="module")
 def fold_branches():
     model = gj.SatoModel(nu=0.55, **FOLD_SET)
-    orbit = find_periodic_orbit(model, [4.2, 2.5], solver=SOLVER)
+    orbit = find_periodic_orbit(model, [4.2, 2.5], options=OPTIONS)
     assert bool(orbit.stable)
-    return [continuation(model, "nu", orbit, (0.5, 0.55), step=h, direction=-1, solver=SOLVER)
+    return [continuation(model, "nu", orbit, (0.5, 0.55), step=h, direction=-1, options=OPTIONS)
             for h in (0.01, 0.023)]
 
 
@@ -204,7 +207,7 @@ def test_parameter_derivative_in_nu(fold_branches):
     h = 1e-4
     ys = []
     for nu in (0.55 + h, 0.55 - h):
-        orbit = find_periodic_orbit(gj.SatoModel(nu=nu, **FOLD_SET), br.states[0], solver=SOLVER)
+        orbit = find_periodic_orbit(gj.SatoModel(nu=nu, **FOLD_SET), br.states[0], options=OPTIONS)
         ys.append(np.asarray(orbit.y0))
     fd = (ys[0] - ys[1]) / (2 * h)
     np.testing.assert_allclose(dy_dnu, fd, rtol=1e-5, atol=1e-5)
@@ -217,9 +220,9 @@ def test_parameter_derivative_in_nu(fold_branches):
 @pytest.fixture(scope="module")
 def pd_branches():
     model = gj.SatoModel(zeta=0.08, **PAPER)
-    orbit = find_periodic_orbit(model, [-1.07, 0.6], solver=SOLVER)
+    orbit = find_periodic_orbit(model, [-1.07, 0.6], options=OPTIONS)
     assert not bool(orbit.stable)
-    return [continuation(model, "zeta", orbit, (0.08, 0.2), step=h, solver=SOLVER)
+    return [continuation(model, "zeta", orbit, (0.08, 0.2), step=h, options=OPTIONS)
             for h in (0.01, 0.027)]
 
 
@@ -292,7 +295,7 @@ def test_switch_to_period_two_and_next_doubling(pd_branches, period_two):
 
 def test_option_checks(fold_branches):
     model = gj.SatoModel(nu=0.55, **FOLD_SET)
-    orbit = find_periodic_orbit(model, [4.2, 2.5], solver=SOLVER)
+    orbit = find_periodic_orbit(model, [4.2, 2.5], options=OPTIONS)
     with pytest.raises(ValueError, match="param = 'omega'"):
         continuation(model, "omega", orbit, (0.5, 0.6))
     with pytest.raises(ValueError, match="stiffness"):  # a static field is not a parameter

@@ -116,8 +116,9 @@ def test_reference_data():
 
 
 def test_synthetic_data_equals_reference():
-    """`synthetic_transmission_error` (Dopri8 at 1e-11) against the reference-made record at the
-    same literal parameters: the clean signal is the reference's x, the states its (x, v)."""
+    """`synthetic_transmission_error` (with the defaults, gearjax.IntegrationOptions(): Tsit5
+    at 1e-9) against the reference-made record at the same literal parameters: the clean signal
+    is the reference's x, the states its (x, v)."""
     ref = _data(SEPARATION)
     true = SatoModel(**SEPARATION["true"])
     t1 = SEPARATION["periods"] * 2 * np.pi / SEPARATION["true"]["nu"]

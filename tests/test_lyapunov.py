@@ -28,7 +28,7 @@ from reference import sato_reference
 from reference_tangent import refine_orbit, sato_lyapunov, sato_monodromy, sato_period_map
 
 import gearjax
-from gearjax._integrate import make_config, poincare
+from gearjax._integrate import poincare
 from gearjax._lyapunov import (
     LyapunovResult,
     lyapunov_points,
@@ -51,6 +51,11 @@ LORENZ_SUM = -(10.0 + 1.0 + 8.0 / 3.0)
 # One compiled configuration per model structure: every gear test below uses these lengths.
 N_GEAR = 400
 TSIT5 = diffrax.Tsit5()
+# The settings these tests were written for, explicit since the package's defaults became
+# gearjax.IntegrationOptions() (Tsit5 at 1e-9, events polished by solver): gear models Tsit5 at
+# 1e-10 with event polishing, vector fields Dopri8 at 1e-10.
+GEAR = dict(solver=TSIT5, rtol=1e-10, atol=1e-10, refine_events=True)
+ODE = dict(solver=diffrax.Dopri8(), rtol=1e-10, atol=1e-10)
 
 
 def _check_consistent(r: LyapunovResult, n_periods, n):
@@ -70,7 +75,7 @@ def test_linear_diagonal_ode_exact_and_sorted():
     # y' = diag(-1, 0.5, -2) y: the exponents are the diagonal, sorted descending.
     rates = jnp.array([-1.0, 0.5, -2.0])
     r = lyapunov_spectrum(lambda t, y, args: args * y, jnp.ones(3), 0, 40, args=rates,
-                          period=0.5)
+                          period=0.5, **ODE)
     _check_consistent(r, 40, 3)
     np.testing.assert_allclose(r.exponents, [0.5, -1.0, -2.0], atol=1e-8)
     # All blocks agree exactly for a linear autonomous system.
@@ -94,8 +99,7 @@ def test_lorenz():
 
 @pytest.mark.slow
 def test_lorenz_long():
-    r = lyapunov_spectrum(lorenz, jnp.array([1.0, 1.0, 1.0]), 50, 20_000, period=1.0,
-                          rtol=1e-10, atol=1e-10)
+    r = lyapunov_spectrum(lorenz, jnp.array([1.0, 1.0, 1.0]), 50, 20_000, period=1.0, **ODE)
     lam = np.asarray(r.exponents)
     assert abs(lam[0] - 0.906) < 0.005, lam
     assert abs(lam[1]) < 2e-3, lam
@@ -114,8 +118,7 @@ def test_ueda_duffing():
 
 @pytest.mark.slow
 def test_ueda_duffing_long():
-    r = lyapunov_spectrum(ueda, jnp.array([2.5, 0.0]), 50, 20_000, period=2 * math.pi,
-                          rtol=1e-10, atol=1e-10)
+    r = lyapunov_spectrum(ueda, jnp.array([2.5, 0.0]), 50, 20_000, period=2 * math.pi, **ODE)
     assert abs(float(r.exponents[0]) - 0.0999) < 0.008
     assert abs(float(r.sum) + 0.05) < 1e-7
 
@@ -154,7 +157,7 @@ def test_gear_trace_identity(name):
     exponents sum to -2 zeta over every prefix. It checks the tangent maps' bookkeeping; a wrong
     force law passes it (see test_lambda1_chaotic_against_reference for the exponent itself)."""
     zeta = GEAR_SETS[name]["zeta"]
-    r = lyapunov_spectrum(GEAR_CASES[name], jnp.zeros(2), 0, N_GEAR, solver=TSIT5)
+    r = lyapunov_spectrum(GEAR_CASES[name], jnp.zeros(2), 0, N_GEAR, **GEAR)
     _check_consistent(r, N_GEAR, 2)
     assert abs(float(r.sum) + 2 * zeta) < 1e-6
     # Every prefix too: the running sums are -2 zeta from the first period on.
@@ -183,7 +186,7 @@ def test_lambda1_chaotic_against_reference():
     y0 = sato_reference(0.08, 1.5, 3.5, 1.0, 7.0, law="trapezoidal", ts=[0.0, t0])[-1]
     ref = sato_lyapunov(FIG1, y0, t0, N_CHAOS)
     r = lyapunov_spectrum(gearjax.SatoModel(**FIG1), jnp.asarray(y0), 0, N_CHAOS, t0=t0,
-                          solver=TSIT5)
+                          **GEAR)
     _check_consistent(r, N_CHAOS, 2)
     order = np.argsort(-ref.logs.mean(axis=0))
     counts = np.arange(1, N_CHAOS + 1)[:, None]
@@ -201,7 +204,7 @@ def test_gear_vmap_over_models_sum_rule():
     # The pure core vmaps over a batch of models (here damping ratios, with contact loss).
     base = GEAR_CASES["trapezoidal"]
     zetas = jnp.array([0.02, 0.08, 0.3])
-    cfg = make_config(TSIT5, 1e-10, 1e-10, refine_events=True)
+    cfg = gearjax.IntegrationOptions(TSIT5, 1e-10, 1e-10, refine_events=True)
 
     @eqx.filter_jit
     def batch(z):
@@ -219,7 +222,7 @@ def test_gear_vmap_over_models_sum_rule():
     # others are chaotic here: batched and unbatched rounding differ, and finite-time
     # exponents of diverging trajectories differ by ~3e-4.)
     single = lyapunov_spectrum(eqx.tree_at(lambda m: m.zeta, base, zetas[2]), jnp.zeros(2), 0,
-                               N_GEAR, solver=TSIT5)
+                               N_GEAR, options=cfg)
     np.testing.assert_allclose(r.exponents[2], single.exponents, atol=1e-10)
     np.testing.assert_allclose(r.running[2], single.running, atol=1e-10)
 
@@ -257,7 +260,7 @@ def test_floquet_on_stable_orbit(params, p, n_transient):
     assert np.all(np.isreal(mu)) and abs(abs(mu[0]) - abs(mu[1])) > 0.1, mu
     floquet = np.sort(np.log(np.abs(mu)) / pT)[::-1]
 
-    r = lyapunov_spectrum(model, jnp.asarray(y_orbit), 0, N_GEAR, solver=TSIT5)
+    r = lyapunov_spectrum(model, jnp.asarray(y_orbit), 0, N_GEAR, **GEAR)
     lam = np.asarray(r.exponents)
     period = pT / p
     # The Benettin estimate converges like 1/N (the alignment of Q costs a bounded log factor):

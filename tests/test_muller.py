@@ -257,7 +257,7 @@ def test_vmap_over_a_equals_loop():
 
     def one(a):
         y1, status, _ = gj.flow(eqx.tree_at(lambda m: m.a, model, a), 0.0, t1, jnp.zeros(2),
-                                solver=TSIT5)
+                                solver=TSIT5, rtol=1e-10, atol=1e-10)
         return y1, status
 
     batched, status = jax.jit(jax.vmap(one))(values)

@@ -39,7 +39,8 @@ def test_tsit5_and_dopri8_also_match_reference():
     ts = section_times(d, 10)
     expected = sato_ref(d, (0.0, 0.0), ts)
     for solver in (diffrax.Tsit5(), diffrax.Dopri8()):
-        sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts, solver=solver)
+        sol = gj.simulate(model, jnp.zeros(2), ts[-1], ts=ts, solver=solver, rtol=1e-10,
+                          atol=1e-10)
         assert np.max(np.abs(np.asarray(sol.ys) - expected)) < 1e-7
 
 

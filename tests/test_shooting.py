@@ -6,8 +6,9 @@ tests/reference.py, not gearjax) for orbits crossing the contact switches; that 
 that no saltation correction is needed (continuous vector field at x = 0 and x = -eta;
 fixed-time jumps of the rectangular stiffness).
 
-All tests use Tsit5 (about twice as fast to compile as the default Kvaerno5, and more accurate
-at rtol = 1e-10 on these problems); one slow test covers the default solver.
+All tests use Tsit5 at rtol = atol = 1e-10 (`OPTIONS`; about twice as fast to compile as the
+implicit Kvaerno5, and more accurate at rtol = 1e-10 on these problems); one slow test covers
+Kvaerno5 with a Newton root finder (the package's default solver before `IntegrationOptions`).
 """
 
 import math
@@ -16,6 +17,7 @@ import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 import pytest
 from reference import linear_floquet_multipliers
 from reference import linear_steady_state as ref_linear_steady_state
@@ -29,6 +31,9 @@ from gearjax._shooting import (
 )
 
 SOLVER = diffrax.Tsit5()
+# Tsit5 at rtol = atol = 1e-10, the tolerance these tests were written for (the defaults,
+# gj.IntegrationOptions(), are Tsit5 at 1e-9).
+OPTIONS = gj.IntegrationOptions(solver=SOLVER, rtol=1e-10, atol=1e-10)
 # gearjax.flow is not jitted itself (each eager call re-traces its while loop, ~4 s here).
 flow = eqx.filter_jit(gj.flow)
 PAPER = dict(nu=1.5, B=3.5, B0=1.0, eta=7.0)
@@ -57,7 +62,7 @@ def linear_steady_state(zeta, nu, B, B0, k, theta):
 def test_linear_closed_form(periods, segments, theta):
     zeta, nu, B, B0, k = 0.05, 1.3, 0.3, 1.0, 1.0
     model = gj.SatoModel(zeta=zeta, nu=nu, B=B, B0=B0, eta=50.0, theta=theta, stiffness=k)
-    orbit = find_periodic_orbit(model, [0.0, 0.0], periods, segments=segments, solver=SOLVER)
+    orbit = find_periodic_orbit(model, [0.0, 0.0], periods, segments=segments, options=OPTIONS)
     assert bool(orbit.converged) and int(orbit.status) == 0
     assert orbit.periods == periods and orbit.segments == segments
     expected = linear_steady_state(zeta, nu, B, B0, k, theta)
@@ -109,11 +114,11 @@ FD_CASES = {
 def test_monodromy_against_reference_fd(case):
     params, guess = FD_CASES[case]
     model = gj.SatoModel(**params)
-    orbit = find_periodic_orbit(model, guess, solver=SOLVER)
+    orbit = find_periodic_orbit(model, guess, options=OPTIONS)
     T = 2 * math.pi / params["nu"]
     y0 = np.asarray(orbit.y0)
     # The orbit crosses the contact switches (each crossing is one located event).
-    _, _, stats = flow(model, 0.0, T, orbit.y0, solver=SOLVER)
+    _, _, stats = flow(model, 0.0, T, orbit.y0, options=OPTIONS)
     n_events = int(stats.num_events)
     assert n_events >= 2
     if case.startswith("back-flank"):
@@ -141,7 +146,7 @@ def test_unstable_orbit_past_period_doubling():
     """At the paper's Fig. 1 set the period-1 orbit is unstable (multiplier -1.41)."""
     zeta = 0.08
     model = gj.SatoModel(zeta=zeta, stiffness="trapezoidal", **PAPER)
-    orbit = find_periodic_orbit(model, [-1.0, 0.5], solver=SOLVER)
+    orbit = find_periodic_orbit(model, [-1.0, 0.5], options=OPTIONS)
     mu = np.asarray(orbit.multipliers)
     assert not bool(orbit.stable)
     assert mu[0].real < -1.3 and abs(mu[0].imag) == 0
@@ -151,20 +156,20 @@ def test_unstable_orbit_past_period_doubling():
     # Returns to itself under simulate (one and three periods: unstable, so errors grow).
     # (All Poincare runs of the tests use (300, 8): gearjax.poincare compiles per n_record.)
     T = float(model.period)
-    sol = gj.simulate(model, orbit.y0, 3 * T, ts=[0.0, T, 2 * T, 3 * T], solver=SOLVER)
+    sol = gj.simulate(model, orbit.y0, 3 * T, ts=[0.0, T, 2 * T, 3 * T], options=OPTIONS)
     ys = np.asarray(sol.ys)
     assert np.max(np.abs(ys[1] - ys[0])) < 1e-8
     assert np.max(np.abs(ys[3] - ys[0])) < 1e-7
     # Not reachable by simulation: from the zero state the attractor is elsewhere, and a
     # 1e-6 perturbation along the unstable direction grows like |mu|^n.
-    sec = gj.poincare(model, jnp.zeros(2), 300, 8, solver=SOLVER)
+    sec = gj.poincare(model, jnp.zeros(2), 300, 8, options=OPTIONS)
     assert np.min(np.linalg.norm(np.asarray(sec.ys) - ys[0], axis=1)) > 0.1
     evals, evecs = np.linalg.eig(np.asarray(orbit.monodromy))
     v = np.real(evecs[:, np.argmax(np.abs(evals))])
-    sec = gj.poincare(model, orbit.y0 + 1e-6 * v, 300, 8, solver=SOLVER)
+    sec = gj.poincare(model, orbit.y0 + 1e-6 * v, 300, 8, options=OPTIONS)
     assert np.min(np.linalg.norm(np.asarray(sec.ys) - ys[0], axis=1)) > 0.1
     # Multiple shooting finds the same orbit.
-    orbit4 = find_periodic_orbit(model, [-1.0, 0.5], segments=4, solver=SOLVER)
+    orbit4 = find_periodic_orbit(model, [-1.0, 0.5], segments=4, options=OPTIONS)
     np.testing.assert_allclose(np.asarray(orbit4.y0), ys[0], atol=1e-9)
     np.testing.assert_allclose(np.asarray(orbit4.monodromy), np.asarray(orbit.monodromy),
                                atol=1e-8)
@@ -175,11 +180,11 @@ def test_period_two_orbit_returns_to_itself():
     """The stable period-2 orbit between the first two period doublings (zeta = 0.14)."""
     zeta = 0.14
     model = gj.SatoModel(zeta=zeta, stiffness="trapezoidal", **PAPER)
-    sec = gj.poincare(model, jnp.zeros(2), 300, 8, solver=SOLVER)
-    orbit = find_periodic_orbit(model, sec.ys[-1], 2, solver=SOLVER)
+    sec = gj.poincare(model, jnp.zeros(2), 300, 8, options=OPTIONS)
+    orbit = find_periodic_orbit(model, sec.ys[-1], 2, options=OPTIONS)
     assert bool(orbit.stable) and orbit.periods == 2
     T = float(model.period)
-    sol = gj.simulate(model, orbit.y0, 2 * T, ts=[0.0, T, 2 * T], solver=SOLVER)
+    sol = gj.simulate(model, orbit.y0, 2 * T, ts=[0.0, T, 2 * T], options=OPTIONS)
     ys = np.asarray(sol.ys)
     assert np.max(np.abs(ys[2] - ys[0])) < 1e-8
     assert np.max(np.abs(ys[1] - ys[0])) > 0.1  # a genuine period-2 orbit
@@ -194,7 +199,7 @@ def test_period_two_orbit_returns_to_itself():
 
 def test_history_and_damping():
     model = gj.SatoModel(zeta=0.08, stiffness="trapezoidal", **PAPER)
-    orbit = find_periodic_orbit(model, [0.0, 0.0], solver=SOLVER)
+    orbit = find_periodic_orbit(model, [0.0, 0.0], options=OPTIONS)
     h = orbit.newton_history
     assert bool(orbit.converged)
     assert np.all(np.isfinite(h)) and h[-1] <= 1e-8 * (1 + np.max(np.abs(orbit.y0)))
@@ -205,8 +210,8 @@ def test_history_and_damping():
 def test_not_converged_raises_or_flags():
     model = gj.SatoModel(zeta=0.08, stiffness="trapezoidal", **PAPER)
     with pytest.raises(ConvergenceError, match="did not converge"):
-        find_periodic_orbit(model, [3.0, 3.0], max_iter=1, solver=SOLVER)
-    orbit = find_periodic_orbit(model, [3.0, 3.0], max_iter=1, solver=SOLVER, throw=False)
+        find_periodic_orbit(model, [3.0, 3.0], max_iter=1, options=OPTIONS)
+    orbit = find_periodic_orbit(model, [3.0, 3.0], max_iter=1, options=OPTIONS, throw=False)
     assert not bool(orbit.converged) and int(orbit.n_iter) <= 1
 
 
@@ -221,16 +226,18 @@ def test_option_checks():
     with pytest.raises(ValueError, match="newton_tol"):
         find_periodic_orbit(model, [0.0, 0.0], newton_tol=-1.0)
     with pytest.warns(UserWarning, match="stall"):
-        find_periodic_orbit(model, [3.0, 3.0], newton_tol=1e-12, max_iter=1, solver=SOLVER,
+        find_periodic_orbit(model, [3.0, 3.0], newton_tol=1e-12, max_iter=1, options=OPTIONS,
                             throw=False)
 
 
 @pytest.mark.slow
-def test_default_solver_closed_form():
-    """The default (Kvaerno5) solver at tighter tolerances, linear case."""
+def test_implicit_solver_closed_form():
+    """The implicit Kvaerno5 (with a Newton root finder) at tighter tolerances, linear case."""
     zeta, nu, B, B0, k = 0.05, 1.3, 0.3, 1.0, 1.0
     model = gj.SatoModel(zeta=zeta, nu=nu, B=B, B0=B0, eta=50.0, stiffness=k)
-    orbit = find_periodic_orbit(model, [0.0, 0.0], rtol=1e-12, atol=1e-12, newton_tol=1e-9)
+    kvaerno5 = diffrax.Kvaerno5(root_finder=diffrax.with_stepsize_controller_tols(optx.Newton)())
+    orbit = find_periodic_orbit(model, [0.0, 0.0], rtol=1e-12, atol=1e-12, newton_tol=1e-9,
+                                solver=kvaerno5)
     np.testing.assert_allclose(np.asarray(orbit.y0), linear_steady_state(zeta, nu, B, B0, k, 0.0),
                                atol=1e-9)
     assert_liouville(orbit, zeta)
