@@ -7,8 +7,10 @@ Each member: exact Sato model (Fig. 1 set, trapezoidal law), zero initial state,
 mesh periods, then 300 periods with tangents (Lyapunov spectrum, QR every period) whose Poincaré
 points are classified; Tsit5 at rtol = atol = 1e-9. Measured in one process (after compilation):
 
-- gearjax: `gearjax.sweep(..., lyapunov=True, classify=True)`, sharded over every device (one
-  host device per core on CPU);
+- gearjax: `gearjax.sweep(..., lyapunov=True, classify=True)` on the lane engine (the default),
+  one engine per device (one host device per core on CPU), default chunks; compiled first by
+  the same call with `max_steps=1` (the budget is traced: every member fails at once, nothing
+  is integrated, the programs are the ones the timed call uses);
 - baseline: a plain Python loop of `gearjax.lyapunov_spectrum` calls (one compiled member at a
   time, one core) on a subset, scaled to the grid.
 
@@ -51,14 +53,12 @@ def main(argv=None):
     model = gj.SatoModel(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)
     grid = gj.grid(nu=np.linspace(1.0, 3.0, args.n), B=np.linspace(0.5, 4.0, args.n))
     n = args.n * args.n
-    chunk = min(128, n)
     kw = dict(rtol=1e-9, atol=1e-9, solver=diffrax.Tsit5(), lyapunov=True, classify=True,
-              max_period=min(16, args.periods // 2), progress=False, warn_failed=False,
-              chunk_size=chunk)
+              max_period=min(16, args.periods // 2), progress=False, warn_failed=False)
     print(f"devices: {len(jax.devices())} x {jax.devices()[0].platform}; grid {args.n} x "
           f"{args.n}, {args.transient} + {args.periods} periods", flush=True)
     t = time.perf_counter()
-    gj.sweep(model, {k: v[:chunk] for k, v in grid.items()}, np.zeros(2), 0, args.periods, **kw)
+    gj.sweep(model, grid, np.zeros(2), args.transient, args.periods, max_steps=1, **kw)
     warm = time.perf_counter() - t
     t = time.perf_counter()
     res = gj.sweep(model, grid, np.zeros(2), args.transient, args.periods,
@@ -81,7 +81,7 @@ def main(argv=None):
 
     per = sweep_s / n
     rows = [
-        (f"gearjax sweep(lyapunov, classify), {args.n}x{args.n}, sharded", sweep_s, 1.0),
+        (f"gearjax sweep(lyapunov, classify), {args.n}x{args.n}, lane engine", sweep_s, 1.0),
         (f"loop of lyapunov_spectrum ({len(idx)} members, scaled to {n})", loop_s,
          loop_s / sweep_s),
     ]
@@ -91,7 +91,9 @@ def main(argv=None):
     print(f"{'configuration':66s} {'time [s]':>10s} {'ratio':>8s}")
     for label, sec, ratio in rows:
         print(f"{label:66s} {sec:10.1f} {'' if ratio is None else f'{ratio:8.2f}'}")
-    print(f"compile + warm-up chunk: {warm:.1f} s; {res.n_failed} failed; regimes {counts}")
+    steps = int(res.num_steps.sum())
+    print(f"compile: {warm:.1f} s; {res.n_failed} failed; regimes {counts}; {steps:.3e} steps, "
+          f"{sweep_s / steps * 1e9:.0f} ns per member-step (wall)")
     if args.figure:
         draw(res, args.n, args.transient, args.periods, args.figure)
 
