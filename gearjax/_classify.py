@@ -268,8 +268,9 @@ class RegimeMap(eqx.Module):
 
 
 def regime_map(model: AbstractGearModel, grid: dict, y0, n_transient: int, n_record: int,
-               n_lyap_periods: int, *, t0: float = 0.0, rtol=1e-10, atol=1e-10, solver=None,
-               n_blocks: int = 10, max_steps: int | None = None, chunk_size: int | None = None,
+               n_lyap_periods: int, *, t0: float = 0.0, options=None, rtol=None, atol=None,
+               solver=None, n_blocks: int = 10, max_steps: int | None = None,
+               chunk_size: int | None = None,
                devices=None, checkpoint=None, progress: bool = False, max_period: int = 16,
                tol: float = 1e-6, chaos_threshold=None, n_sigma: float = 3.0,
                lambda_floor: float = 1e-3) -> RegimeMap:
@@ -289,8 +290,9 @@ def regime_map(model: AbstractGearModel, grid: dict, y0, n_transient: int, n_rec
     - `grid`: field name → 1-D array of values, all of equal length (e.g. `gearjax.grid`).
     - `y0`: initial state `(2,)`, or one per member `(batch, 2)`.
     - `n_transient`, `n_record`, `n_lyap_periods`: periods (>= 0, >= 2·`max_period`, >= 0).
-    - `solver`, `rtol`, `atol`, `max_steps`, `chunk_size`, `devices`, `checkpoint`,
-      `progress`: as `gearjax.sweep` (default solver Tsit5).
+    - `options`, `solver`, `rtol`, `atol`, `max_steps`, `chunk_size`, `devices`,
+      `checkpoint`, `progress`: as `gearjax.sweep` (default `IntegrationOptions()`: Tsit5 at
+      1e-9).
     - `n_blocks`: blocks of the convergence estimate.
     - `max_period`, `tol`, `chaos_threshold`, `n_sigma`, `lambda_floor`: see `classify`.
 
@@ -310,7 +312,8 @@ def regime_map(model: AbstractGearModel, grid: dict, y0, n_transient: int, n_rec
             f"n_record // 2 = {n_record // 2}"
         )
     lyap = n_lyap_periods > 0
-    res = sweep(model, grid, y0, n_transient, n_record, t0=t0, rtol=rtol, atol=atol,
+    res = sweep(model, grid, y0, n_transient, n_record, t0=t0, options=options, rtol=rtol,
+                atol=atol,
                 solver=solver, max_steps=max_steps, chunk_size=chunk_size, devices=devices,
                 checkpoint=checkpoint, progress=progress, warn_failed=False, lyapunov=lyap,
                 n_blocks=n_blocks, lyapunov_periods=n_lyap_periods if lyap else None)

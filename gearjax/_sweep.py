@@ -26,7 +26,6 @@ import os
 import tempfile
 import warnings
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -38,9 +37,10 @@ from ._compat import shard_map_compatible
 from ._engine import batch_models, run_sections
 from ._engine._loop import _default_max_steps
 from ._engine._method import method_of
-from ._integrate import _check_state, check_count, check_tolerance, make_config, poincare_points
+from ._integrate import _check_state, check_count, poincare_points
 from ._lyapunov import _finish, _gear_tangent_stage, _gear_transient
 from ._models._base import AbstractGearModel
+from ._options import merge_options
 from ._status import Status
 
 
@@ -274,7 +274,7 @@ def _make_runner(devices, cfg, n_record, every, vmap_size, n_blocks=None):
 
 
 def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record: int, *,
-          rtol: float = 1e-9, atol: float = 1e-9, solver=None, every: int = 1, t0: float = 0.0,
+          options=None, rtol=None, atol=None, solver=None, every: int = 1, t0: float = 0.0,
           engine: str = "lanes", lanes: int = 128, chunk_size: int | None = None,
           devices=None, checkpoint=None, progress: bool = True, max_steps: int | None = None,
           max_segments=None, refine_events=None, vmap_size: int | None = None,
@@ -292,10 +292,10 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
       member: `{"pitch_errors": errors}` with `errors` of shape `(batch, z)`.
     - `y0`: initial state, `(2,)` for all members or `(batch, 2)`.
     - `n_transient`, `n_record`: section periods discarded, then recorded.
-    - `rtol`, `atol`: tolerances of the step-size controller (max norm).
-    - `solver`: a diffrax Runge-Kutta solver (default `diffrax.Tsit5()`: these models are not
-      stiff at the paper's parameters, measured: Kvaerno5 takes the same number of steps,
-      33 663 against 32 977 per member on the benchmark case, at 2.5x the cost per step).
+    - `options`: a `gearjax.IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
+      rtol = atol = 1e-9); `solver`, `rtol`, `atol`, `max_steps`, `max_segments`,
+      `refine_events` override its fields. The lane engine takes any diffrax Runge-Kutta
+      solver with a Butcher tableau (explicit, or ESDIRK such as Kvaerno5).
     - `engine`: `"lanes"` (default), the batched lane engine (`docs/engine.md`): the
       solver's own tableau fused by hand, contact switches located on the dense output
       (grazing contacts inside a step included), steps clipped onto every stiffness
@@ -377,8 +377,10 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     if classify and n_record < 2:
         raise ValueError(f"n_record = {n_record!r} is out of range for classify=True; allowed: "
                          "integer >= 2")
-    if solver is None:
-        solver = diffrax.Tsit5()
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
+                         max_segments=max_segments, refine_events=refine_events)
+    solver, rtol, atol, max_steps = opts.solver, opts.rtol, opts.atol, opts.max_steps
+    max_segments, refine_events = opts.max_segments, opts.refine_events
     dtype = jnp.result_type(model.nu)
     common = dict(names=list(names), n=n, n_transient=int(n_transient),
                   n_record=int(n_record), every=int(every), t0=float(t0), rtol=rtol,
@@ -397,8 +399,6 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
             max_steps = _default_max_steps(n_transient, n_record, every)
         check_count("max_steps", max_steps)
         method_of(solver)  # a clear error for a solver without a tableau, before any work
-        check_tolerance("rtol", rtol)
-        check_tolerance("atol", atol)
         if chunk_size is None:
             chunk_size = 16 * lanes * n_dev
         check_count("chunk_size", chunk_size)
@@ -421,8 +421,7 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         check_count("chunk_size", chunk_size)
         chunk_size = min(int(chunk_size), -(-n // n_dev) * n_dev)
         chunk_size = -(-chunk_size // n_dev) * n_dev
-        cfg = make_config(solver, rtol, atol, 100_000 if max_steps is None else max_steps,
-                          max_segments, refine_events, span_periods=every)
+        cfg = opts.config(span_periods=every)
         settings = dict(common, solver=repr(cfg.solver), chunk_size=chunk_size,
                         n_devices=n_dev, max_steps=cfg.max_steps,
                         max_segments=cfg.max_segments, refine_events=cfg.refine_events,
