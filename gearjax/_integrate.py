@@ -617,8 +617,8 @@ _poincare_jit = eqx.filter_jit(poincare_points)
 def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, every: int = 1,
              t0: float = 0.0, options: IntegrationOptions | None = None, rtol=None, atol=None,
              solver=None, max_steps=None, max_segments=None, refine_events=None,
-             throw=True) -> PoincareSection:
-    r"""Stroboscopic Poincaré section of a gear model.
+             throw=True, engine: str | None = None) -> PoincareSection:
+    r"""Stroboscopic Poincaré section of a gear model, from one initial state or a batch.
 
     Returns the states at $t = t_0 + (n_{transient} + i)\,pT$, $i = 0, \dots, n_{record}-1$,
     with $T = 2\pi/\nu$ and $p$ = `every` (use `every = z` for a Müller model whose per-tooth
@@ -628,16 +628,23 @@ def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, e
 
     **Arguments:**
 
-    - `model`, `y0`: the model and the initial state at `t0`.
+    - `model`, `y0`: the model and the initial state at `t0`, `(2,)`; or a batch of initial
+      states `(batch, 2)` (basins of attraction, coexisting orbits), integrated on the lane
+      engine (`gearjax.sweep`'s; `engine="diffrax"`: the reference path, vmapped).
     - `n_transient`: section periods discarded first (>= 0).
     - `n_record`: section points returned (>= 1).
     - `every`: mesh periods per section period (>= 1).
     - `options`, `rtol`, `atol`, `solver`, `max_steps`, `max_segments`, `refine_events`: the
       integration options, as in `simulate`.
-    - `throw`: raise `SolveFailedError` on failure (outside `jit`), as in `simulate`.
+    - `throw`: raise `SolveFailedError` on failure (outside `jit`), as in `simulate`; for a
+      batch, naming the failed members.
+    - `engine`: for a batch, `"lanes"` (default) or `"diffrax"`; one state always runs on the
+      diffrax path (the reference engine; differentiable with `jax.jacfwd`).
 
     **Returns:** a `PoincareSection` with `ts` `(n_record,)`, `ys` `(n_record, 2)`, `status`,
-    `stats`. Failed solves give NaN points and a nonzero status.
+    `stats`; for a batch every field gets a leading batch axis (on the lane engine
+    `stats.num_segments` is 0: it has no segments). Failed solves give NaN points and a
+    nonzero status.
     """
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
                          max_segments=max_segments, refine_events=refine_events)
@@ -645,6 +652,20 @@ def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, e
                           ("every", every, 1)):
         check_count(name, val, lo)
     _check_state(y0)
+    if engine not in (None, "lanes", "diffrax"):
+        raise ValueError(f"engine = {engine!r} is not an engine; allowed: None, 'lanes' or "
+                         "'diffrax'")
+    if np.ndim(y0) == 2:
+        from ._sweep import batched_poincare
+
+        sec = batched_poincare(model, y0, int(n_transient), int(n_record), int(every), t0,
+                               opts, engine or "lanes")
+        if throw:
+            raise_if_failed(sec.status, "poincare")
+        return sec
+    if engine == "lanes":
+        raise ValueError("engine = 'lanes' needs a batch of initial states y0 (batch, 2); one "
+                         "state runs on the diffrax path")
     y0 = _as_state(y0)
     _warn_dtype(y0, opts.rtol)
     # t0 and n_transient are traced (no recompilation when they change); n_record sets a shape.

@@ -557,3 +557,42 @@ def _gather_strided(piece, size, n_proc):
             whole[rows] = allv[r, : rows.size]
         out[k] = whole
     return out
+
+
+def batched_poincare(model, y0, n_transient, n_record, every, t0, options, engine):
+    """`gearjax.poincare` for a batch of initial states `(batch, 2)` of one model: on the lane
+    engine (one engine per device, every device by default), or on the diffrax path vmapped
+    (`engine="diffrax"`). Returns a `PoincareSection` with a leading batch axis."""
+    from ._integrate import FlowStats, PoincareSection, _poincare_jit
+
+    y0 = np.asarray(y0, dtype=float)
+    if y0.ndim != 2 or y0.shape[0] < 1:
+        raise ValueError(f"y0 must have shape (2,) or (batch, 2); got shape {y0.shape}")
+    n = y0.shape[0]
+    dtype = jnp.result_type(model.nu)
+    period = float(np.asarray(model.period))
+    ts = float(t0) + (n_transient + np.arange(n_record)) * (every * period)
+    ts = np.broadcast_to(ts, (n, n_record)).astype(dtype)
+    if engine == "diffrax":
+        cfg = options.config(every)
+        run = jax.vmap(lambda y: _poincare_jit(model, cfg, y, jnp.asarray(n_transient),
+                                               n_record, every, jnp.asarray(t0, dtype)))
+        return run(jnp.asarray(y0, dtype))
+    for name in ("max_segments", "refine_events"):
+        if getattr(options, name) is not None:
+            raise ValueError(f"{name} = {getattr(options, name)!r} applies to engine='diffrax' "
+                             "only (leave it None for the lane engine)")
+    max_steps = options.max_steps
+    if max_steps is None:
+        max_steps = _default_max_steps(n_transient, n_record, every)
+    method_of(options.solver)
+    leaves, static = eqx.partition(model, eqx.is_array)
+    models = eqx.combine(jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (n,) + a.shape),
+                                                leaves), static)
+    sec = run_sections(models, jnp.asarray(y0, dtype), n_transient, n_record, every=every,
+                       solver=options.solver, rtol=options.rtol, atol=options.atol,
+                       max_steps=int(max_steps), devices=jax.local_devices(), t0=t0)
+    zeros = jnp.zeros_like(sec.num_events)
+    return PoincareSection(jnp.asarray(ts), sec.ys, sec.status,
+                           FlowStats(sec.num_accepted_steps, sec.num_rejected_steps, zeros,
+                                     sec.num_events))

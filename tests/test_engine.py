@@ -311,3 +311,30 @@ def test_bad_engine_input():
         run_sections(models, np.zeros((2, 2)), 1, 1, solver=diffrax.Euler())
     with pytest.raises(ValueError, match="leading batch axis"):
         run_sections(models, np.zeros((3, 2)), 1, 1)
+
+
+def test_batched_poincare_runs_on_the_lane_engine_and_matches_the_reference():
+    # A batch of initial states of one model (basins, coexisting orbits): gj.poincare on the
+    # lane engine, against the scipy reference from each state and against the diffrax path.
+    model = gj.SatoModel(nu=1.6, **LIT)
+    y0s = np.array([[0.0, 0.0], [0.5, -0.3], [2.0, 1.0], [-8.0, 0.2]])
+    sec = gj.poincare(model, y0s, 4, 3, rtol=TOL, atol=TOL)
+    assert sec.ys.shape == (4, 3, 2) and sec.ts.shape == (4, 3) and sec.status.shape == (4,)
+    assert np.all(np.asarray(sec.status) == 0) and np.all(np.asarray(sec.stats.num_events) > 0)
+    T = 2 * np.pi / 1.6
+    for i, y0 in enumerate(y0s):
+        ref = _ref(1.6, T * np.arange(4, 7), y0=tuple(y0))
+        assert np.max(np.abs(np.asarray(sec.ys[i]) - ref)) < 1e-8
+        np.testing.assert_allclose(np.asarray(sec.ts[i]), T * np.arange(4, 7), rtol=1e-15)
+    ref_engine = gj.poincare(model, y0s, 4, 3, rtol=TOL, atol=TOL, engine="diffrax")
+    assert np.max(np.abs(np.asarray(ref_engine.ys) - np.asarray(sec.ys))) < 1e-8
+    with pytest.raises(ValueError, match="engine = 'lanes' needs a batch"):
+        gj.poincare(model, y0s[0], 1, 1, engine="lanes")
+    with pytest.raises(ValueError, match="engine = 'gpu' is not an engine"):
+        gj.poincare(model, y0s, 1, 1, engine="gpu")
+    # A member over its step budget (per member on the lane engine) raises, named.
+    with pytest.raises(gj.SolveFailedError, match=r"1 member\(s\), first index 0"):
+        gj.poincare(gj.SatoModel(nu=0.5, **LIT), np.array([[0.0, 0.0]]), 1, 2, max_steps=60)
+    failed = gj.poincare(gj.SatoModel(nu=0.5, **LIT), np.array([[0.0, 0.0]]), 1, 2,
+                         max_steps=60, throw=False)
+    assert int(failed.status[0]) == gj.Status.MAX_STEPS and np.all(np.isnan(failed.ys))
