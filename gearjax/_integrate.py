@@ -74,18 +74,6 @@ class FlowStats(eqx.Module):
         return jax.tree_util.tree_map(jnp.add, self, other)
 
 
-def make_config(solver=None, rtol=None, atol=None, max_steps=None, max_segments=None,
-                refine_events=None, *, span_periods=1.0) -> _Config:
-    """Check integration options (before tracing) and resolve them for one flow call.
-
-    Kept for `gearjax/_sweep.py` only, until it calls `merge_options(...).config(span)` itself;
-    then delete it. Arguments as `merge_options` (None: from `IntegrationOptions()`).
-    """
-    return merge_options(None, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
-                         max_segments=max_segments,
-                         refine_events=refine_events).config(span_periods)
-
-
 def _result_status(result) -> Int[Array, ""]:
     ok = (result == diffrax.RESULTS.successful) | (result == diffrax.RESULTS.event_occurred)
     return jnp.where(
