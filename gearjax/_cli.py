@@ -5,16 +5,24 @@ import os
 import sys
 
 
+# Set by `main` from `--no-compile-cache`: JAX's persistent compilation cache is on by default
+# on the command line (a second run loads the compiled engines instead of compiling them).
+_COMPILE_CACHE = True
+
+
 def _setup_jax(devices: int | None = None):
     """Float64 on, and one JAX CPU device per core, or `devices` of them (a real speed-up for
     sharded sweeps); a count already in `XLA_FLAGS` or `jax_num_cpu_devices` is kept
-    (`gearjax._devices.use_all_cores`)."""
-    from ._devices import use_all_cores
+    (`gearjax._devices.use_all_cores`); the persistent compilation cache on (`GEARJAX_CACHE_DIR`
+    or `~/.cache/gearjax/jax`) unless `--no-compile-cache`."""
+    from ._devices import enable_compilation_cache, use_all_cores
 
     use_all_cores(devices or None)
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    if _COMPILE_CACHE:
+        enable_compilation_cache()
     return jax
 
 
@@ -434,6 +442,9 @@ def _add_orbit_options(p):
 
 def build_parser():
     p = argparse.ArgumentParser(prog="gearjax", description=__doc__)
+    p.add_argument("--no-compile-cache", action="store_true",
+                   help="do not keep compiled programs on disk (default: JAX's persistent "
+                        "compilation cache in $GEARJAX_CACHE_DIR or ~/.cache/gearjax/jax)")
     sub = p.add_subparsers(dest="command", required=True)
     pp = sub.add_parser("paper", help="reproduce the paper's figures (PNG + NPZ)")
     pp.add_argument("--out", default="figures", help="output directory")
@@ -517,7 +528,9 @@ def build_parser():
 
 
 def main(argv=None):
+    global _COMPILE_CACHE
     args = build_parser().parse_args(argv)
+    _COMPILE_CACHE = not args.no_compile_cache
     try:
         return args.func(args)
     except _UsageError as e:

@@ -63,7 +63,8 @@ def test_sweep_command(tmp_path):
 def cli(monkeypatch):
     """`gearjax._cli.main` in-process (`_setup_jax` would otherwise leave XLA_FLAGS set)."""
     monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
-    return cli_main
+    # In-process: no persistent compilation cache in the test process (tested below).
+    return lambda argv: cli_main(["--no-compile-cache", *argv])
 
 
 def _check_against_reference(path, settings, names, n_transient, n_record):
@@ -103,6 +104,23 @@ def test_sweep_command_values_match_reference_on_a_grid(cli, tmp_path):
     np.testing.assert_array_equal(values["nu"], [1.4, 1.4, 1.7, 1.7])
     np.testing.assert_array_equal(values["eta"], [2.0, 7.0, 2.0, 7.0])
     assert (tmp_path / "sweep.png").stat().st_size > 10_000  # the two-parameter map
+
+
+def test_command_line_keeps_compiled_programs_on_disk(tmp_path):
+    # On by default (GEARJAX_CACHE_DIR or ~/.cache/gearjax/jax); --no-compile-cache: nothing.
+    args = ["sweep", "--param", "nu=1.3,1.5", "--transient", "1", "--record", "2"]
+    env = dict(GEARJAX_CACHE_DIR=str(tmp_path / "cache"))
+    out = subprocess.run([sys.executable, "-m", "gearjax", *args, "--out", str(tmp_path / "a")],
+                         env=dict(os.environ, PYTHONPATH=ROOT, **env), capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert any((tmp_path / "cache").iterdir())
+    env = dict(GEARJAX_CACHE_DIR=str(tmp_path / "none"))
+    out = subprocess.run([sys.executable, "-m", "gearjax", "--no-compile-cache", *args, "--out",
+                          str(tmp_path / "b")], env=dict(os.environ, PYTHONPATH=ROOT, **env),
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert not (tmp_path / "none").exists()
 
 
 def test_sweep_command_reports_bad_input():
