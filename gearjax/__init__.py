@@ -2,6 +2,7 @@
 
 # ruff: noqa: E402
 # (the call below must run before the other imports)
+from ._devices import enable_compilation_cache as enable_compilation_cache
 from ._devices import use_all_cores as _use_all_cores
 
 _use_all_cores()  # one JAX CPU device per core, before any JAX computation (gearjax/_devices.py)

@@ -123,3 +123,19 @@ def test_this_session_and_a_late_call():
         assert len(jax.devices("cpu")) == _CORES
     jax.devices()
     assert use_all_cores() is None
+
+
+def test_enable_compilation_cache_sets_the_directory(tmp_path):
+    import jax
+
+    import gearjax as gj
+
+    old = jax.config.jax_compilation_cache_dir
+    try:
+        assert gj.enable_compilation_cache(tmp_path / "c") == str(tmp_path / "c")
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "c")
+        assert (tmp_path / "c").is_dir()
+        with pytest.raises(ValueError, match="directory = 3 is not a path"):
+            gj.enable_compilation_cache(3)
+    finally:
+        jax.config.update("jax_compilation_cache_dir", old)
