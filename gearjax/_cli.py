@@ -4,7 +4,6 @@ import argparse
 import os
 import sys
 
-
 # Set by `main` from `--no-compile-cache`: JAX's persistent compilation cache is on by default
 # on the command line (a second run loads the compiled engines instead of compiling them).
 _COMPILE_CACHE = True

@@ -70,9 +70,10 @@ print("separation:", bool(np.any(np.asarray(traj.ys[:, 0]) < 0)),
         ("md", "# Sweeps, bifurcation diagrams and regime maps\n\n`gj.sweep` integrates the "
                "Poincaré section of every member of a parameter batch on the lane engine (one "
                "batched integrator per device, every core by default, checkpointed by chunks; "
-               "`engine=\"diffrax\"` is the reference path); `gj.regime_map` adds Lyapunov exponents "
-               "and classifies each member as periodic (with its period), quasi-periodic or "
-               "chaotic. The exact (event-located) Sato model at the paper's Fig. 1 set."),
+               "`engine=\"diffrax\"` is the reference path); `gj.regime_map` adds Lyapunov "
+               "exponents and classifies each member as periodic (with its period), "
+               "quasi-periodic or chaotic. The exact (event-located) Sato model at the paper's "
+               "Fig. 1 set."),
         ("code", SETUP + """
 import collections, glob, tempfile"""),
         ("code", """model = gj.SatoModel(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)  # trapezoidal k
