@@ -6,6 +6,10 @@ Makes a measured-like record (1 % noise) from known parameters, fits four of the
 20-50 % off with the loss printed at each step, and writes `<out>/fit.json` (fitted values,
 standard errors, true values) and `<out>/fit.png` (data against the fit). Public API only
 (`gearjax.fit`, `gearjax.synthetic_transmission_error`, `gearjax.write_fit_report`).
+
+The record is made by another integrator than the fit's (Dopri8 at rtol = atol = 1e-11; the fit
+uses the defaults, `gearjax.IntegrationOptions()`: Tsit5 at 1e-9), so the fit is not checked
+against its own integration error.
 """
 
 import argparse
@@ -16,6 +20,8 @@ import time
 import jax
 
 jax.config.update("jax_enable_x64", True)
+
+import diffrax  # noqa: E402
 
 import gearjax  # noqa: E402
 
@@ -45,7 +51,8 @@ def main(argv=None):
     true = gearjax.SatoModel(**case["true"])
     data = gearjax.synthetic_transmission_error(
         true, (0.5, 0.0), case["periods"] * float(true.period), n_samples=case["n"],
-        noise=args.noise, key=jax.random.key(args.seed))
+        noise=args.noise, key=jax.random.key(args.seed),
+        solver=diffrax.Dopri8(), rtol=1e-11, atol=1e-11)   # not the fit's integrator
     guess = gearjax.SatoModel(**{**case["true"], **case["guess"]})
 
     start = time.perf_counter()

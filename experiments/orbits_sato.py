@@ -14,8 +14,12 @@ period-doubling cascade at the paper's parameters.
 
 Writes `fold_pair.png`, `pd_cascade.png` and `bifurcations.md` (table of the located values)
 to `--out`. Default run: a few minutes on 2 CPU cores (most of it compilation).
+Integration: Tsit5 at rtol = atol = `--tol` (default 1e-9: gearjax's `IntegrationOptions()`);
+the table of `docs/shooting.md` was made with `--tol 1e-10`.
 
     python experiments/orbits_sato.py --out out/orbits_sato
+    python experiments/orbits_sato.py --out /tmp/orbits --levels 1 --sweep-points 4 \
+        --transient 20 --max-points 30                       # a quick check of the script
 """
 
 import argparse
@@ -29,6 +33,7 @@ jax.config.update("jax_enable_x64", True)
 import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import matplotlib  # noqa: E402
+import optimistix as optx  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -40,25 +45,30 @@ FOLD_SET = dict(zeta=0.05, B=0.2, B0=1.0, eta=50.0, stiffness="trapezoidal")
 PAPER = dict(nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="trapezoidal")
 
 
-def solver_of(name):
-    return {"tsit5": diffrax.Tsit5(), "dopri8": diffrax.Dopri8(), "default": None}[name]
+def options_of(name, tol):
+    """The `IntegrationOptions` of `--solver` and `--tol`."""
+    solver = {"tsit5": diffrax.Tsit5, "dopri8": diffrax.Dopri8,
+              # implicit, with a Newton root finder (as `python -m gearjax --solver kvaerno5`)
+              "kvaerno5": lambda: diffrax.Kvaerno5(
+                  root_finder=diffrax.with_stepsize_controller_tols(optx.Newton)())}[name]()
+    return gj.IntegrationOptions(solver=solver, rtol=tol, atol=tol)
 
 
-def peak_to_peak(model, y0, periods, solver, n=64):
+def peak_to_peak(model, y0, periods, opts, n=64):
     """max x - min x over `periods` mesh periods from `y0` (sampled at n points per period)."""
     T = float(model.period)
     ts = np.linspace(0.0, periods * T, n * periods + 1)
-    sol = gj.simulate(model, y0, periods * T, ts=ts, solver=solver, throw=False)
+    sol = gj.simulate(model, y0, periods * T, ts=ts, options=opts, throw=False)
     x = np.asarray(sol.ys[:, 0])
     return float(np.nanmax(x) - np.nanmin(x))
 
 
-def sweep(model_of, values, y0, n_transient, n_record, solver):
+def sweep(model_of, values, y0, n_transient, n_record, opts):
     """Brute-force sweep: Poincare points at each value, each run started where the last ended."""
     params, points = [], []
     y = jnp.asarray(y0)
     for v in values:
-        sec = gj.poincare(model_of(v), y, n_transient, n_record, solver=solver, throw=False)
+        sec = gj.poincare(model_of(v), y, n_transient, n_record, options=opts, throw=False)
         ys = np.asarray(sec.ys)
         if int(sec.status) != 0 or not np.all(np.isfinite(ys)):
             continue
@@ -68,16 +78,16 @@ def sweep(model_of, values, y0, n_transient, n_record, solver):
     return np.asarray(params), np.concatenate(points, axis=0)
 
 
-def fold_pair(args, solver, rows, timings):
+def fold_pair(args, opts, rows, timings):
     t0 = time.perf_counter()
     start = gj.SatoModel(nu=1.3, **FOLD_SET)
-    orbit = gj.find_periodic_orbit(start, [1.0, 0.5], solver=solver)
+    orbit = gj.find_periodic_orbit(start, [1.0, 0.5], options=opts)
     t1 = time.perf_counter()
-    orbit = gj.find_periodic_orbit(start, [0.9, 0.4], solver=solver)
+    orbit = gj.find_periodic_orbit(start, [0.9, 0.4], options=opts)
     timings["one shooting solve after compilation (nu = 1.3, period 1)"] = \
         time.perf_counter() - t1
     branch = gj.continuation(start, "nu", orbit, (0.45, 1.3), step=0.05, max_step=0.2,
-                             direction=-1, solver=solver)
+                             direction=-1, options=opts)
     timings[f"continuation in nu, {len(branch)} points (incl. compilation)"] = \
         time.perf_counter() - t0
     for b in branch.bifurcations:
@@ -86,10 +96,10 @@ def fold_pair(args, solver, rows, timings):
     # Up- and down-sweeps by simulation.
     values = np.linspace(0.45, 1.0, args.sweep_points)
     up = sweep(lambda v: gj.SatoModel(nu=v, **FOLD_SET), values, [1.8, 0.1], args.transient, 1,
-               solver)
+               opts)
     down = sweep(lambda v: gj.SatoModel(nu=v, **FOLD_SET), values[::-1],
                  branch.states[np.argmin(np.abs(branch.params - 1.0))], args.transient, 1,
-                 solver)
+                 opts)
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     gj.plot_branch(branch, ax=axes[0], color="C0", label="period-1 branch (continuation)")
@@ -102,11 +112,11 @@ def fold_pair(args, solver, rows, timings):
     axes[0].set_title("section state x(t = 0 mod T)")
 
     # Peak-to-peak response: the classic frequency-response picture.
-    amp = np.array([peak_to_peak(branch.model_at(i), branch.states[i], 1, solver)
+    amp = np.array([peak_to_peak(branch.model_at(i), branch.states[i], 1, opts)
                     for i in range(len(branch))])
-    amp_up = np.array([peak_to_peak(gj.SatoModel(nu=v, **FOLD_SET), y, 1, solver)
+    amp_up = np.array([peak_to_peak(gj.SatoModel(nu=v, **FOLD_SET), y, 1, opts)
                        for v, y in zip(*up)])
-    amp_down = np.array([peak_to_peak(gj.SatoModel(nu=v, **FOLD_SET), y, 1, solver)
+    amp_down = np.array([peak_to_peak(gj.SatoModel(nu=v, **FOLD_SET), y, 1, opts)
                          for v, y in zip(*down)])
     def peak_to_peak_x(br):
         return amp
@@ -126,13 +136,13 @@ def fold_pair(args, solver, rows, timings):
     return branch
 
 
-def cascade(args, solver, rows, timings):
+def cascade(args, opts, rows, timings):
     t0 = time.perf_counter()
     model = gj.SatoModel(zeta=0.08, **PAPER)
-    orbit = gj.find_periodic_orbit(model, [-1.07, 0.6], solver=solver)
-    branch = gj.continuation(model, "zeta", orbit, (0.02, 0.2), step=0.01, solver=solver)
+    orbit = gj.find_periodic_orbit(model, [-1.07, 0.6], options=opts)
+    branch = gj.continuation(model, "zeta", orbit, (0.02, 0.2), step=0.01, options=opts)
     lower = gj.continuation(model, "zeta", orbit, (0.02, 0.2), step=0.01, direction=-1,
-                            solver=solver)
+                            options=opts)
     branches = [branch]
     for b in branch.bifurcations:
         rows.append(("period 1, zeta (from 0.08 up)", b))
@@ -152,7 +162,7 @@ def cascade(args, solver, rows, timings):
 
     zetas = np.linspace(0.2, 0.02, args.sweep_points)
     brute = sweep(lambda z: gj.SatoModel(zeta=z, **PAPER), zetas, [0.0, 0.0], args.transient,
-                  32, solver)
+                  32, opts)
     fig, ax = plt.subplots(figsize=(8, 5))
     for k, br in enumerate(branches):
         gj.plot_branch(br, ax=ax, color=f"C{k}", label=f"period {br.periods}",
@@ -170,6 +180,7 @@ def cascade(args, solver, rows, timings):
 
 def write_table(args, rows, timings, branches):
     lines = ["# Located bifurcations of periodic orbits (Sato model)", "",
+             f"Integration: {args.solver} at rtol = atol = {args.tol:g}.", "",
              "| branch | kind | parameter | located value | multipliers | root solve |",
              "|---|---|---|---|---|---|"]
     for name, b in rows:
@@ -197,8 +208,12 @@ def write_table(args, rows, timings, branches):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/orbits_sato"))
-    parser.add_argument("--solver", choices=["tsit5", "dopri8", "default"], default="tsit5",
-                        help="tsit5 (fast; default here), dopri8, or gearjax's default Kvaerno5")
+    parser.add_argument("--solver", choices=["tsit5", "dopri8", "kvaerno5"], default="tsit5",
+                        help="tsit5 (gearjax's default), dopri8, or the implicit kvaerno5 "
+                             "(Newton root finder; slower on these non-stiff sets)")
+    parser.add_argument("--tol", type=float, default=1e-9,
+                        help="rtol = atol (default 1e-9, gearjax's default; docs/shooting.md's "
+                             "table: 1e-10)")
     parser.add_argument("--levels", type=int, default=3,
                         help="period-doubling levels to follow (1: period 1 only)")
     parser.add_argument("--sweep-points", type=int, default=60)
@@ -208,10 +223,10 @@ def main(argv=None):
                         help="maximum points per continued branch")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    solver = solver_of(args.solver)
+    opts = options_of(args.solver, args.tol)
     rows, timings = [], {}
-    fold_pair(args, solver, rows, timings)
-    branches = cascade(args, solver, rows, timings)
+    fold_pair(args, opts, rows, timings)
+    branches = cascade(args, opts, rows, timings)
     write_table(args, rows, timings, branches)
 
 

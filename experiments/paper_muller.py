@@ -17,7 +17,10 @@ import sys
 
 from gearjax._cli import main as gearjax_command  # the `gearjax` console-script entry point
 
-# Tsit5: on these non-stiff sets 1.5 times faster than the default Kvaerno5 at 1e-10.
+# Tsit5, gearjax's default solver (IntegrationOptions(): Tsit5 at 1e-9), named so that the
+# figures do not follow a change of default; on these non-stiff sets it was 1.5 times faster than
+# Kvaerno5 at 1e-10 (the default before). docs/models.md's table was measured at 1e-10: add
+# `--rtol 1e-10` to repeat it.
 CASES = ["--cases", "fig5,fig6,fig7,fig8,random_pitch", "--solver", "tsit5"]
 
 if __name__ == "__main__":

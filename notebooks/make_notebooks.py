@@ -169,12 +169,16 @@ plt.show()"""),
 import json, tempfile"""),
         ("md", "Tooth separation every mesh period, no back-flank contact (so the backlash "
                "$\\eta$ leaves no trace in the record and is not fitted); three mesh periods, "
-               "Gaussian noise of 1 % of the TE range."),
+               "Gaussian noise of 1 % of the TE range. The record is integrated by Dopri8 at "
+               "rtol = atol = 1e-11, not by the fit's integrator (the defaults, "
+               "`gj.IntegrationOptions()`: Tsit5 at 1e-9), so the fit is not checked against "
+               "its own integration error."),
         ("code", """true = dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0, contact_ratio=1.5)
 model = gj.SatoModel(**true)
 data = gj.synthetic_transmission_error(model, (0.5, 0.0), 3 * float(model.period),
                                        n_samples=61 if SMALL else 301, noise=0.01,
-                                       key=jax.random.key(1))
+                                       key=jax.random.key(1), solver=diffrax.Dopri8(),
+                                       rtol=1e-11, atol=1e-11)   # not the fit's integrator
 print(f"{len(data)} samples, noise std {data.noise_std:.4f}")
 out = tempfile.mkdtemp(prefix="gearjax_fit_")
 path = os.path.join(out, "te.csv")
