@@ -549,17 +549,41 @@ def _orthonormalize(dy):
 
 def _lane_step_tangent(cfg, model_static, t0, n_transient, stop, max_steps, lyap_start, leaves,
                        s: _Lanes):
-    """`_lane_step` with the tangents of (t, y, h) along the lane's n basis vectors carried
-    through (forward mode, the same primal operations), re-orthonormalised at the end of every
-    mesh period of the Lyapunov window, whose growth logs are accumulated."""
+    """`_lane_step` with the tangents along the lane's n basis vectors carried through
+    (forward mode, the same primal operations), re-orthonormalised at the end of every mesh
+    period of the Lyapunov window, whose growth logs are accumulated."""
 
-    def prim(t, y, h):
-        q = eqx.tree_at(lambda z: (z.t, z.y, z.h), s, (t, y, h))
-        out = _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, q)
-        return (out.t, out.y, out.h), out
+    if not cfg.method.redo_events:
+        # Tangents of y only, synchronised after the step: a perturbation (dt, dy) of the
+        # state at time t_new (dt from a located switch time) equals, to first order, the
+        # perturbation dy - f(t_new, y_new) dt at the fixed time t_new (the vector field is
+        # continuous across a contact switch; at a stiffness breakpoint dt = 0). So no
+        # tangent of t or h is carried, and the stages need no t-derivatives of the forcing
+        # and the stiffness (measured: 1650 -> 1000-1200 ns CPU per member-step of the
+        # tangent stage, 256 members, one device, Tsit5; exponents equal to 1e-8).
+        def prim_y(y):
+            q = eqx.tree_at(lambda z: z.y, s, y)
+            out = _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, q)
+            return (out.t, out.y), out
 
-    _, lin, new_full = jax.linearize(prim, s.t, s.y, s.h, has_aux=True)
-    dt, dy, dh = jax.vmap(lin, in_axes=(0, 1, 0), out_axes=(0, 1, 0))(s.dt, s.dy, s.dh)
+        _, lin_y, new_full = jax.linearize(prim_y, s.y, has_aux=True)
+        dt_n, dy_n = jax.vmap(lin_y, in_axes=1, out_axes=(0, 1))(s.dy)
+        vf, _ = _model_fns(model_static, cfg)
+        model = eqx.combine(leaves, model_static)
+        f_new = vf(leaves, new_full.t, new_full.y, new_full.mode, new_full.piece,
+                   new_full.m.astype(s.y.dtype) * model.period)
+        dy = dy_n - f_new[:, None] * dt_n[None, :]
+        dt, dh = s.dt, s.dh
+    else:
+        # A re-step onto a located switch carries the switch time in its step size: the
+        # tangents of (t, y, h) are carried through.
+        def prim(t, y, h):
+            q = eqx.tree_at(lambda z: (z.t, z.y, z.h), s, (t, y, h))
+            out = _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, q)
+            return (out.t, out.y, out.h), out
+
+        _, lin, new_full = jax.linearize(prim, s.t, s.y, s.h, has_aux=True)
+        dt, dy, dh = jax.vmap(lin, in_axes=(0, 1, 0), out_axes=(0, 1, 0))(s.dt, s.dy, s.dh)
     # A completed mesh period (the period counter moved on): inside the window, Gram-Schmidt
     # and the logs of the growth factors.
     k = s.j - lyap_start
