@@ -326,11 +326,12 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     - `lyapunov`: also compute each member's Lyapunov spectrum over the recorded window
       (`n_record * every` mesh periods, QR re-orthonormalisation every mesh period, on the same
       trajectory as the points; see `lyapunov_spectrum`) with its block spread over `n_blocks`
-      blocks. Costs about 2-3x the plain sweep (forward-mode tangents). With `every = 1` the
-      points are those of the plain sweep (the same primal operations); with `every > 1` the
-      flow restarts at every mesh period instead of every section, which moves the points by
-      rounding only (tested to 1e-12 on a damped set). On the lane engine the tangents ride
-      in the lanes after the transient and the points are bit-identical to the plain sweep's.
+      blocks. On the lane engine the tangents ride in the lanes after the transient (a step
+      of the window costs ~4x a plain one: measured 1000-1200 against 250-290 ns CPU) and
+      the points are bit-identical to the plain sweep's. On the diffrax engine it costs about
+      2-3x the plain sweep; with `every = 1` the points are those of the plain sweep, with
+      `every > 1` the flow restarts at every mesh period instead of every section, which
+      moves the points by rounding only (tested to 1e-12 on a damped set).
     - `lyapunov_periods`: (lane engine) the Lyapunov window in mesh periods, from the first
       point, instead of `n_record * every` (it may end before or after the last point).
     - `classify`: add `regime` and `period` from `gearjax.classify` (the points, and the
@@ -524,6 +525,13 @@ def _lanes_chunk(model, names, values, y0, t0, dtype, n_transient, n_record, eve
     n_proc, rank = jax.process_count(), jax.process_index()
     size = y0.shape[0]
     mine = np.arange(rank, size, n_proc) if n_proc > 1 else np.arange(size)
+    if mine.size == 0:  # more processes than members in this chunk: nothing to run here
+        empty = dict(ts=np.zeros((0, n_record), dtype), ys=np.zeros((0, n_record, 2), dtype),
+                     status=np.zeros(0, np.int32), num_steps=np.zeros(0, np.int32),
+                     num_events=np.zeros(0, np.int32))
+        if lyapunov:
+            empty.update(exponents=np.zeros((0, 2), dtype), spread=np.zeros((0, 2), dtype))
+        return _gather_strided(empty, size, n_proc)
     models = batch_models(model, dict(zip(names, [np.asarray(v[mine]) for v in values])),
                           mine.size)
     sec = run_sections(models, np.asarray(y0[mine], dtype), int(n_transient), int(n_record),

@@ -189,18 +189,22 @@ def test_regime_map_periodic_and_period_two():
     fig4 = dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="sinusoidal")
     base = gearjax.SatoModel(**fig4)
     grid = gearjax.grid(nu=jnp.array([1.5, 2.0]), B=jnp.array([1.0, 3.5]))
-    res = regime_map(base, grid, jnp.zeros(2), 800, 32, 100, chunk_size=3)
+    # At 1e-10 (regime_map's default before the one set of defaults; the reference checks below
+    # need it).
+    res = regime_map(base, grid, jnp.zeros(2), 800, 32, 100, chunk_size=3, rtol=1e-10,
+                     atol=1e-10)
     assert isinstance(res, RegimeMap) and res.names == ("nu", "B")
     np.testing.assert_allclose(res.params["nu"], [1.5, 1.5, 2.0, 2.0])
     np.testing.assert_allclose(res.params["B"], [1.0, 3.5, 1.0, 3.5])
     np.testing.assert_array_equal(res.code, Regime.PERIODIC)
     np.testing.assert_array_equal(res.period, [1, 2, 1, 1])
     np.testing.assert_allclose(np.sum(np.asarray(res.exponents), axis=1), -0.16, atol=1e-6)
-    # The points are those of gearjax.poincare with the same options.
+    # The points agree with gearjax.poincare (the diffrax reference engine) at the same
+    # tolerance.
     member = eqx.tree_at(lambda m: m.B, base, jnp.asarray(3.5))
     sec = gearjax.poincare(member, jnp.zeros(2), 800, 32, solver=__import__("diffrax").Tsit5(),
-                           refine_events=True)
-    np.testing.assert_allclose(res.points[1], sec.ys, atol=1e-9)
+                           refine_events=True, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(res.points[1], sec.ys, rtol=0, atol=1e-8)
     # The period-2 orbit touches the back flank or separates (not the linear response).
     assert float(jnp.min(res.points[1, :, 0])) < 0
     # Against the independent reference: the section points are on the reference's period-2

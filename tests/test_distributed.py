@@ -30,8 +30,10 @@ WORKER = textwrap.dedent("""
     model = gj.SatoModel(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)
     res = gj.sweep(model, {"nu": np.linspace(1.3, 2.4, 7)}, np.zeros(2), 2, 3, progress=False,
                    lyapunov=True, n_blocks=2, chunk_size=4)
+    # One member on two processes: one of them has nothing to run.
+    single = gj.sweep(model, {"nu": [1.7]}, np.zeros(2), 2, 3, progress=False)
     np.savez(f"{out}/rank{rank}.npz", ys=res.ys, exponents=res.exponents, status=res.status,
-             num_steps=res.num_steps)
+             num_steps=res.num_steps, single=single.ys)
 """)
 
 
@@ -56,9 +58,11 @@ def test_two_processes_run_one_sweep_equal_to_one_process(tmp_path):
     one = gj.sweep(model, {"nu": np.linspace(1.3, 2.4, 7)}, np.zeros(2), 2, 3, progress=False,
                    lyapunov=True, n_blocks=2, chunk_size=4)
     assert np.all(one.ok)
+    one_single = gj.sweep(model, {"nu": [1.7]}, np.zeros(2), 2, 3, progress=False)
     for r in range(2):
         with np.load(tmp_path / f"rank{r}.npz") as z:
             assert np.array_equal(z["ys"], one.ys)
             assert np.array_equal(z["exponents"], one.exponents)
             assert np.array_equal(z["status"], one.status)
             assert np.array_equal(z["num_steps"], one.num_steps)
+            assert np.array_equal(z["single"], one_single.ys)

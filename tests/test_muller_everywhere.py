@@ -48,14 +48,17 @@ def test_sweep_equals_loop_of_poincare_calls_every_z_periods():
     z = model.error_period
     params = {"a": np.array([0.0, 10.0, 20.0]), "nu": np.array([1.4, 1.5, 1.6])}
     res = gj.sweep(model, params, np.zeros(2), 1, 3, every=z, solver=TSIT5, chunk_size=2,
-                   progress=False)
-    assert np.all(res.ok) and res.ys.shape == (3, 3, 2)
+                   progress=False, engine="diffrax")
+    # The lane engine (the default) agrees to the tolerance.
+    lanes = gj.sweep(model, params, np.zeros(2), 1, 3, every=z, solver=TSIT5, progress=False)
+    assert np.all(res.ok) and res.ys.shape == (3, 3, 2) and np.all(lanes.ok)
     for i in range(3):
         d = DAMPED | dict(a=params["a"][i], nu=params["nu"][i], pitch_errors=ERRORS3)
         member = gj.MullerModel(**d)
         sec = gj.poincare(member, jnp.zeros(2), 1, 3, every=z, rtol=1e-9, atol=1e-9,
                           solver=TSIT5)
         assert np.max(np.abs(np.asarray(sec.ys) - res.ys[i])) < 1e-12
+        assert np.max(np.abs(np.asarray(sec.ys) - lanes.ys[i])) < 1e-8
         np.testing.assert_allclose(res.ts[i], np.asarray(sec.ts), rtol=1e-15)
         np.testing.assert_allclose(res.ts[i], (1 + np.arange(3)) * z * period(d), rtol=1e-14)
     # The members differ (a and nu act), and the last one agrees with the scipy reference.
