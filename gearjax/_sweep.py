@@ -389,17 +389,7 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
                   n_blocks=int(n_blocks) if lyapunov else None, engine=engine,
                   lyapunov_periods=None if lyapunov_periods is None else int(lyapunov_periods))
     if engine == "lanes":
-        for name, val in (("max_segments", max_segments), ("refine_events", refine_events),
-                          ("vmap_size", vmap_size)):
-            if val is not None:
-                raise ValueError(f"{name} = {val!r} applies to engine='diffrax' only; the lane "
-                                 "engine has no segments, re-steps onto located switches "
-                                 "where the method needs it, and runs lanes, not vmapped "
-                                 "groups (leave it None)")
-        if max_steps is None:
-            max_steps = _default_max_steps(n_transient, n_record, every)
-        check_count("max_steps", max_steps)
-        method_of(solver)  # a clear error for a solver without a tableau, before any work
+        max_steps = _lane_budget(opts, n_transient, n_record, every, vmap_size=vmap_size)
         if chunk_size is None:
             chunk_size = 16 * lanes * n_dev
         check_count("chunk_size", chunk_size)
@@ -408,13 +398,13 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         # a checkpoint written with one resumes with another (only the chunk size fixes the
         # files' layout).
         settings = dict(common, solver=repr(solver), chunk_size=chunk_size,
-                        max_steps=int(max_steps))
+                        max_steps=max_steps)
         local_devices = [d for d in devices if d.process_index == jax.process_index()]
 
         def run_chunk(idx):
             return _lanes_chunk(model, names, [v[idx] for v in values], y0[idx], t0, dtype,
                                 n_transient, n_record, every, solver, rtol, atol,
-                                int(max_steps), lanes, local_devices, lyapunov, n_blocks,
+                                max_steps, lanes, local_devices, lyapunov, n_blocks,
                                 lyapunov_periods)
     else:
         if chunk_size is None:
@@ -518,6 +508,26 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     return result
 
 
+def _lane_budget(options, n_transient, n_record, every, **diffrax_only):
+    """Checks of the lane engine's options before any work, and its step budget per member
+    (`options.max_steps`, default `4096 * every * (n_transient + n_record) + 4096`): the
+    diffrax engine's options (`max_segments`, `refine_events`, and any given in
+    `diffrax_only`) must be None, and the solver must have a Butcher tableau."""
+    diffrax_only = dict(max_segments=options.max_segments,
+                        refine_events=options.refine_events, **diffrax_only)
+    for name, val in diffrax_only.items():
+        if val is not None:
+            raise ValueError(f"{name} = {val!r} applies to engine='diffrax' only; the lane "
+                             "engine has no segments, re-steps onto located switches where "
+                             "the method needs it, and runs lanes, not vmapped groups (leave "
+                             "it None)")
+    max_steps = options.max_steps
+    if max_steps is None:
+        max_steps = _default_max_steps(n_transient, n_record, every)
+    method_of(options.solver)  # a clear error for a solver without a tableau
+    return check_count("max_steps", max_steps)
+
+
 def _lanes_chunk(model, names, values, y0, t0, dtype, n_transient, n_record, every, solver,
                  rtol, atol, max_steps, lanes, devices, lyapunov, n_blocks, lyapunov_periods):
     """One chunk on the lane engine; after `jax.distributed.initialize`, member `j` of the
@@ -578,28 +588,19 @@ def batched_poincare(model, y0, n_transient, n_record, every, t0, options, engin
         raise ValueError(f"y0 must have shape (2,) or (batch, 2); got shape {y0.shape}")
     n = y0.shape[0]
     dtype = jnp.result_type(model.nu)
-    period = float(np.asarray(model.period))
-    ts = float(t0) + (n_transient + np.arange(n_record)) * (every * period)
-    ts = np.broadcast_to(ts, (n, n_record)).astype(dtype)
     if engine == "diffrax":
         cfg = options.config(every)
         run = jax.vmap(lambda y: _poincare_jit(model, cfg, y, jnp.asarray(n_transient),
                                                n_record, every, jnp.asarray(t0, dtype)))
         return run(jnp.asarray(y0, dtype))
-    for name in ("max_segments", "refine_events"):
-        if getattr(options, name) is not None:
-            raise ValueError(f"{name} = {getattr(options, name)!r} applies to engine='diffrax' "
-                             "only (leave it None for the lane engine)")
-    max_steps = options.max_steps
-    if max_steps is None:
-        max_steps = _default_max_steps(n_transient, n_record, every)
-    method_of(options.solver)
-    leaves, static = eqx.partition(model, eqx.is_array)
-    models = eqx.combine(jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (n,) + a.shape),
-                                                leaves), static)
-    sec = run_sections(models, jnp.asarray(y0, dtype), n_transient, n_record, every=every,
-                       solver=options.solver, rtol=options.rtol, atol=options.atol,
-                       max_steps=int(max_steps), devices=jax.local_devices(), t0=t0)
+    max_steps = _lane_budget(options, n_transient, n_record, every)
+    sec = run_sections(batch_models(model, {}, n), jnp.asarray(y0, dtype), n_transient,
+                       n_record, every=every, solver=options.solver, rtol=options.rtol,
+                       atol=options.atol, max_steps=max_steps, devices=jax.local_devices(),
+                       t0=t0)
+    period = float(np.asarray(model.period))
+    ts = float(t0) + (n_transient + np.arange(n_record)) * (every * period)
+    ts = np.broadcast_to(ts, (n, n_record)).astype(dtype)
     zeros = jnp.zeros_like(sec.num_events)
     return PoincareSection(jnp.asarray(ts), sec.ys, sec.status,
                            FlowStats(sec.num_accepted_steps, sec.num_rejected_steps, zeros,
