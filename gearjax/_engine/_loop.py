@@ -96,9 +96,10 @@ class _Lanes(eqx.Module):
     buf: Float[Array, "lanes slots state"]
     buf_idx: Int[Array, "lanes slots"]
     n_buf: Int[Array, " lanes"]
-    # Tangent mode only (None otherwise): the tangents of (t, y, h) along the n basis vectors
-    # of the tangent space (columns of `dy`), re-orthonormalised every mesh period, and the
-    # accumulated logs of the growth factors (total and per block).
+    # Tangent mode only (None otherwise): the tangents of y along the n basis vectors of the
+    # tangent space (columns of `dy`), re-orthonormalised every mesh period, and the
+    # accumulated logs of the growth factors (total and per block); for methods that re-step
+    # onto a located switch also the tangents of t and h (`dt`, `dh`; None otherwise).
     dt: Float[Array, "lanes state"] | None = None
     dy: Float[Array, "lanes state state"] | None = None
     dh: Float[Array, "lanes state"] | None = None
@@ -596,7 +597,7 @@ def _lane_step_tangent(cfg, model_static, t0, n_transient, stop, max_steps, lyap
     lblk = jnp.stack([jnp.where(in_blk & (blk == b), s.lblk[b] + logs, s.lblk[b])
                       for b in range(cfg.n_blocks)])
     return eqx.tree_at(lambda z: (z.dt, z.dy, z.dh, z.lsum, z.lblk), new_full,
-                       (dt, dy, dh, lsum, lblk))
+                       (dt, dy, dh, lsum, lblk), is_leaf=lambda x: x is None)
 
 
 def _lane_init(cfg, model_static, t0, leaves, member, y0):
@@ -628,23 +629,25 @@ def _where_lanes(mask, a, b):
 
 
 def _tangent_init(cfg, n_state, dtype):
-    """The tangent fields of a fresh lane: the identity basis, zero logs."""
+    """The tangent fields of a fresh lane: the identity basis, zero logs (`dt`, `dh` only for
+    methods that re-step onto a located switch)."""
     if cfg.n_blocks == 0:
         return dict(dt=None, dy=None, dh=None, lsum=None, lblk=None)
     z = jnp.zeros((n_state,), dtype)
-    return dict(dt=z, dy=jnp.eye(n_state, dtype=dtype), dh=z, lsum=z,
+    th = z if cfg.method.redo_events else None
+    return dict(dt=th, dy=jnp.eye(n_state, dtype=dtype), dh=th, lsum=z,
                 lblk=jnp.zeros((cfg.n_blocks, n_state), dtype))
 
 
 def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_valid, t0, n_transient, stop,
               max_steps, lyap_start, start=None):
-    """The engine on one device. `stop` (traced): the mesh period at whose end a member is
-    done; `lyap_start` (traced): the first period of the Lyapunov window (tangent mode);
-    `start`: optional per-member lane state (`_KEEP` fields, `(batch, ...)`) to continue from
-    instead of starting at t = 0 (a second stage). Returns `(Sections, final)` with `final`
-    the per-member `_KEEP` state at the end. Only the first `n_valid` (traced) members are
-    run; the rest of the batch is padding (so that batch sizes within one power of two share
-    one compiled program)."""
+    """The engine on one device. `stop` (traced): the section period (mesh periods counted
+    from `t0`) at whose end a member is done; `lyap_start` (traced): the first section period
+    of the Lyapunov window (tangent mode); `start`: optional per-member lane state (`_KEEP`
+    fields, `(batch, ...)`) to continue from instead of starting at `t0` (a second stage).
+    Returns `(Sections, final)` with `final` the per-member `_KEEP` state at the end. Only
+    the first `n_valid` (traced) members are run; the rest of the batch is padding (so that
+    batch sizes within one power of two share one compiled program)."""
     n_batch, n_state = y0.shape
     n_lanes = cfg.lanes
     dtype = y0.dtype
