@@ -97,6 +97,20 @@ def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum(engine):
     assert gj.Regime.PERIODIC in res.regime.tolist()
 
 
+def test_lane_engine_lyapunov_with_an_implicit_solver():
+    # Kvaerno5 re-steps onto located switches, so its lanes carry the tangents of (t, y, h), not
+    # y alone: against lyapunov_spectrum on the diffrax path at a tight tolerance.
+    model = gj.SatoModel(**LYAP_BASE)
+    res = gj.sweep(model, {"nu": LYAP_NUS[:2]}, np.zeros(2), 30, 16, lyapunov=True, n_blocks=4,
+                   solver=diffrax.Kvaerno5(), rtol=1e-10, atol=1e-10, progress=False)
+    assert np.all(res.ok)
+    for i, nu in enumerate(LYAP_NUS[:2]):
+        ref = gj.lyapunov_spectrum(gj.SatoModel(**(LYAP_BASE | {"nu": nu})), np.zeros(2), 30, 16,
+                                   n_blocks=4, solver=diffrax.Tsit5(), rtol=1e-11, atol=1e-11)
+        np.testing.assert_allclose(res.exponents[i], np.asarray(ref.exponents), atol=1e-9)
+    assert np.max(np.abs(res.exponents.sum(axis=1) + 2 * 0.1)) < 1e-6
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("engine", ["diffrax", "lanes"])
 def test_sweep_with_lyapunov_every_two_periods_and_round_trip(tmp_path, engine):
