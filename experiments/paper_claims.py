@@ -6,7 +6,8 @@ constant-load set; Müller model: Figs. 5-8 and the random pitch-error case) thi
 - the Lyapunov spectrum (Benettin, QR every mesh period, forward-mode tangents of the exact
   event-located flow) with its block standard error, after a transient, from the zero initial
   state the paper used, at rtol = atol = 1e-10;
-- the regime by `gearjax.classify` (period p, quasi-periodic, chaotic, unresolved);
+- the regime by `gearjax.classify` (period p, quasi-periodic, chaotic, unresolved, or
+  "transient → period p" for a run that settles on a periodic orbit within the record);
 - the sensitivity of both to the initial state (three further initial states) and to the
   tolerance (1e-8 and 1e-12 from the zero state);
 - the dynamic-load range over 40 mesh periods after the transient (negative: back-flank contact),
@@ -109,11 +110,6 @@ def measure(model, every, n_transient, n_record, n_blocks, tol, y0s):
     return res
 
 
-def regime_name(code, period):
-    name = gj.Regime(int(code)).name.lower()
-    return f"period {int(period)}" if name == "periodic" else name
-
-
 def load_range(model, y0, n_transient, every, tol, n_phase=40, spp=64):
     T = float(model.period)
     sec = gj.poincare(model, y0, n_transient * every, 1, rtol=tol, atol=tol,
@@ -134,20 +130,14 @@ def run_case(name, title, model, every, args):
     base = measure(model, every, n_tr, n_rec, args.blocks, TOL, Y0S)
     tols = {tol: measure(model, every, n_tr, n_rec, args.blocks, tol, Y0S[:1]) for tol in TOLS}
     lo, hi = load_range(model, Y0S[0], n_tr, every, TOL)
-    def late(r, i):
-        """Period of the last quarter of the recorded points (does the run settle?)."""
-        pts = np.asarray(r.ys[i])
-        tail = pts[-max(len(pts) // 4, 4):]
-        c = gj.classify(tail, max_period=min(16, len(tail) // 2))
-        return regime_name(c.code, c.period) if int(c.code) == gj.Regime.PERIODIC \
-            else "aperiodic"
 
     def entry(r, i, y0, tol):
         return dict(
             y0=list(y0), tol=tol, ok=bool(r.ok[i]),
             lambda1=float(r.exponents[i, 0]), lambda2=float(r.exponents[i, 1]),
             spread1=float(r.spread[i, 0]), sum=float(r.exponents[i].sum()),
-            regime=regime_name(r.regime[i], r.period[i]), late=late(r, i),
+            regime=gj.regime_label(r.regime[i], r.period[i]), code=int(r.regime[i]),
+            period=int(r.period[i]),
         )
 
     members = [entry(base, i, y0.tolist(), TOL) for i, y0 in enumerate(Y0S)]
@@ -157,15 +147,16 @@ def run_case(name, title, model, every, args):
     regimes = sorted({m["regime"] for m in members})
     parts = []
     if expected is not None:
-        settled = main["late"] != "aperiodic"
+        periodic = main["code"] == gj.Regime.PERIODIC
+        settled = main["code"] == gj.Regime.TRANSIENT and main["period"] > 0
         if expected == "periodic":
-            ok = main["regime"].startswith("period") or settled
+            ok = periodic or settled
             parts.append("regime agrees" if ok else "regime DISAGREES")
         elif main["regime"] == expected:
             parts.append("regime agrees")
-        elif main["regime"].startswith("period") or settled:
-            parts.append("regime DISAGREES" + ("" if main["regime"].startswith("period")
-                                               else f" (settles to {main['late']})"))
+        elif periodic or settled:
+            parts.append("regime DISAGREES" + (f" (settles to period {main['period']})"
+                                               if settled else ""))
         else:
             parts.append("regime not resolved")
     if load_claim is not None:
@@ -188,12 +179,6 @@ def fmt_lambda(m):
         return "failed"
     mark = "†" if m["spread1"] > NONSTATIONARY else ""
     return f"{m['lambda1']:+.4f} ± {m['spread1']:.4f}{mark}"
-
-
-def fmt_regime(m):
-    if m["late"] == "aperiodic" or m["regime"] == m["late"]:
-        return m["regime"]
-    return f"{m['regime']} → {m['late']}"
 
 
 def open_question_section(results):
@@ -264,21 +249,22 @@ def write_markdown(results, args, path):
     ]
     for r in results:
         m = r["members"]
-        others = "; ".join(f"{fmt_lambda(x)} {fmt_regime(x)}" for x in m[1:len(Y0S)])
-        tols = "; ".join(f"{fmt_lambda(x)} {fmt_regime(x)}" for x in m[len(Y0S):])
+        others = "; ".join(f"{fmt_lambda(x)} {x['regime']}" for x in m[1:len(Y0S)])
+        tols = "; ".join(f"{fmt_lambda(x)} {x['regime']}" for x in m[len(Y0S):])
         lines.append(
             f"| {r['title']} | {r['model'].replace('Model', '')} | {r['paper_says']} | "
-            f"{fmt_lambda(m[0])} | {fmt_regime(m[0])} | {others} | {tols} | "
+            f"{fmt_lambda(m[0])} | {m[0]['regime']} | {others} | {tols} | "
             f"[{r['min_load']:.2f}, {r['max_load']:.2f}] | **{r['verdict']}** |"
         )
     lines += [
         "",
         f"† the block standard error exceeds {NONSTATIONARY:g}: the blocks disagree, the run is "
         "not stationary (typically a chaotic transient that ends on a periodic attractor, or "
-        "the reverse); λ1 is then an average over two behaviours. \"A → period p\": the last "
-        "quarter of the recorded points is periodic with period p although the whole window "
-        "is not. The verdict is taken from the zero-state run at 1e-10; \"not resolved\" "
-        "means neither chaos nor a period was established by it.",
+        "the reverse); λ1 is then an average over two behaviours. \"transient → period p\" "
+        "(`Regime.TRANSIENT`): the end of the recorded points, at least their last eighth, is "
+        "periodic with period p although the whole window is not (\"periodic → aperiodic\": "
+        "only the beginning is). The verdict is taken from the zero-state run at 1e-10; "
+        "\"not resolved\" means neither chaos nor a period was established by it.",
         "",
         "## In words", ""]
     for r in results:
@@ -289,7 +275,7 @@ def write_markdown(results, args, path):
         back = ("back-flank contact (negative load)" if r["min_load"] < 0
                 else "no back-flank contact")
         lines.append(f"- **{r['title']}** ({r['verdict']}): λ1 = {fmt_lambda(m)}, "
-                     f"{fmt_regime(m)}; {sens}; {back}.")
+                     f"{m['regime']}; {sens}; {back}.")
     lines += open_question_section(results)
     lines += realistic_section(ROOT / "docs" / "realistic_gears.json")
     path.write_text("\n".join(lines) + "\n")
@@ -314,8 +300,11 @@ def main(argv=None):
     selected = cases(args.cases.split(",") if args.cases else None)
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    # `classify` names a run that settles "transient → period p" (Regime.TRANSIENT): results
+    # stored before it are recomputed.
     settings = dict(transient=args.transient, record=args.record, blocks=args.blocks, tol=TOL,
-                    tols=list(TOLS), y0s=Y0S.tolist(), version=gj.__version__)
+                    tols=list(TOLS), y0s=Y0S.tolist(), version=gj.__version__,
+                    regimes="with transient")
     # Finished cases of an earlier run with the same settings are kept (nothing is lost when a
     # long run stops); `--fresh` recomputes everything.
     done = {}

@@ -22,6 +22,7 @@ from ._classify import (
     classify as classify,
     plot_regime_map as plot_regime_map,
     Regime as Regime,
+    regime_label as regime_label,
     regime_map as regime_map,
     RegimeMap as RegimeMap,
 )

@@ -10,12 +10,22 @@ of `lyapunov_spectrum`). The rules, applied in this order (first match wins):
    $\max_{0 \le i < n-p}\lVert y_{i+p} - y_i\rVert_\infty < \mathrm{tol}\cdot\sigma$,
    $\sigma = \max(1, \max_i \lVert y_i\rVert_\infty)$. Needs $n \ge 2p_{max}$, so that every
    point of a cycle is compared at least once.
-3. with exponents, the threshold is $\theta = \max(k\,s_1, \lambda_{floor})$ (or the given
+3. **transient** (non-stationary: the run changed its behaviour within the record): not
+   periodic over the whole record, but its end is: from some point $i_0$ on, the rest of the
+   record, at least $\max(\lfloor n/8 \rfloor, 2p)$ points, repeats with period $p$
+   ($p \le p_{max}$, the same closure test and $\sigma$): the run *settles* on a period-$p$
+   orbit after a chaotic or slowly decaying transient; `period` $= p$ (the smallest such),
+   label "transient → period p". Or only its beginning is (a periodic head of as many
+   points): the run *leaves* a periodic orbit; `period` $= 0$, label "periodic → aperiodic".
+   Such a run is never called quasi-periodic or chaotic: its $\lambda_1$ averages two
+   behaviours, and its block spread $s_1$ is large because the blocks disagree. Needs
+   $n \ge 8$.
+4. with exponents, the threshold is $\theta = \max(k\,s_1, \lambda_{floor})$ (or the given
    `chaos_threshold`):
    **chaotic** if $\lambda_1 > \theta$; **quasi-periodic** if $|\lambda_1| \le \theta$;
    otherwise ($\lambda_1 < -\theta$: an attracting orbit of period above $p_{max}$, or a
    transient that has not yet decayed to `tol`) **unresolved**.
-4. without exponents: **quasi-periodic** if the points lie on a closed curve (the test below),
+5. without exponents: **quasi-periodic** if the points lie on a closed curve (the test below),
    else **unresolved** (aperiodic; chaos cannot be told from a long transient without
    exponents).
 
@@ -41,7 +51,7 @@ from ._integrate import check_count
 from ._lyapunov import LyapunovResult
 from ._models._base import AbstractGearModel
 from ._status import Status
-from .plot import symbol
+from .plot import legend_outside, marker_size, symbol
 
 
 class Regime(enum.IntEnum):
@@ -52,6 +62,9 @@ class Regime(enum.IntEnum):
     QUASIPERIODIC = 2
     CHAOTIC = 3
     UNRESOLVED = 4
+    TRANSIENT = 5
+    """Non-stationary: the late window is periodic (`period` > 0: the run settles on that
+    orbit) or only the early window is (`period` = 0: the run leaves a periodic orbit)."""
 
 
 class Classification(eqx.Module):
@@ -60,7 +73,8 @@ class Classification(eqx.Module):
     **Fields:**
 
     - `code`: `Regime` code, `(batch,)` int32.
-    - `period`: the period $p$ for `Regime.PERIODIC`, else 0; `(batch,)` int32.
+    - `period`: the period $p$ for `Regime.PERIODIC`, the late window's period for
+      `Regime.TRANSIENT` (0 when only the early window is periodic), else 0; `(batch,)` int32.
     - `threshold`: the chaos threshold used, `(batch,)` (NaN without exponents).
     """
 
@@ -70,10 +84,14 @@ class Classification(eqx.Module):
 
 
 def regime_label(code, period=0) -> str:
-    """A short human-readable label: `"period 2"`, `"chaotic"`, ..."""
+    """A short human-readable label: `"period 2"`, `"chaotic"`, `"transient → period 2"`,
+    `"periodic → aperiodic"`, ..."""
     code = Regime(int(code))
     if code == Regime.PERIODIC:
         return f"period {int(period)}"
+    if code == Regime.TRANSIENT:
+        return f"transient → period {int(period)}" if int(period) > 0 \
+            else "periodic → aperiodic"
     return {
         Regime.FAILED: "failed",
         Regime.QUASIPERIODIC: "quasi-periodic",
@@ -206,13 +224,34 @@ def _classify_core(ys, lam, s, status, chaos_threshold, max_period, tol, n_sigma
         failed = failed | (status != Status.SUCCESS)
     finite = jnp.where(jnp.isfinite(ys), ys, jnp.zeros_like(ys))
     scale = jnp.maximum(1.0, jnp.max(jnp.abs(finite), axis=(1, 2)))
-    closes = jnp.stack(
-        [jnp.max(jnp.abs(ys[:, p:] - ys[:, :-p]), axis=(1, 2)) < tol * scale
-         for p in range(1, max_period + 1)],
-        axis=1,
-    )
+
+    n = ys.shape[1]
+    # ok[p - 1][b, i]: y_{i+p} = y_i within tol for member b (i < n - p).
+    ok = [jnp.max(jnp.abs(ys[:, p:] - ys[:, :-p]), axis=2) < tol * scale[:, None]
+          for p in range(1, max_period + 1)]
+    closes = jnp.stack([jnp.all(o, axis=1) for o in ok], axis=1)
     periodic = jnp.any(closes, axis=1)
     period = jnp.where(periodic, jnp.argmax(closes, axis=1) + 1, 0).astype(jnp.int32)
+
+    # Transients: a periodic tail (the run settles) or head (it leaves), of at least n // 8
+    # points and two cycles: points i0..n-1 repeat with period p when the comparisons
+    # i0..n-p-1 all close, so a tail of k closing comparisons holds k + p points.
+    min_window = max(n // 8, 1)
+    if n >= 8:
+        def window(o, p, tail):
+            o = o.astype(jnp.int32)
+            run = jnp.cumprod(o[:, ::-1] if tail else o, axis=1).sum(axis=1) + p
+            return run >= max(min_window, 2 * p)
+
+        tails = jnp.stack([window(o, p, True) for p, o in enumerate(ok, 1)], axis=1)
+        heads = jnp.stack([window(o, p, False) for p, o in enumerate(ok, 1)], axis=1)
+        settles, leaves = jnp.any(tails, axis=1), jnp.any(heads, axis=1)
+        late_period = jnp.where(settles, jnp.argmax(tails, axis=1) + 1, 0).astype(jnp.int32)
+    else:
+        settles = leaves = jnp.zeros(batch, bool)
+        late_period = jnp.zeros(batch, jnp.int32)
+    transient = ~periodic & (settles | leaves)
+    period = jnp.where(periodic, period, jnp.where(settles, late_period, 0)).astype(jnp.int32)
 
     if lam is not None:
         lam = lam.astype(dtype)
@@ -234,7 +273,9 @@ def _classify_core(ys, lam, s, status, chaos_threshold, max_period, tol, n_sigma
         threshold = jnp.full((batch,), jnp.nan, dtype)
         aperiodic = jnp.where(_closed_curve(ys, curve_factor), Regime.QUASIPERIODIC,
                               Regime.UNRESOLVED)
-    code = jnp.where(failed, Regime.FAILED, jnp.where(periodic, Regime.PERIODIC, aperiodic))
+    code = jnp.where(failed, Regime.FAILED,
+                     jnp.where(periodic, Regime.PERIODIC,
+                               jnp.where(transient, Regime.TRANSIENT, aperiodic)))
     period = jnp.where(failed, 0, period).astype(jnp.int32)
     return Classification(code.astype(jnp.int32), period, threshold)
 
@@ -335,6 +376,10 @@ _PERIOD_COLOURS = ("#aec7e8", "#1f77b4", "#ff7f0e", "#9467bd", "#ffbb78", "#17be
                    "#e377c2", "#c5b0d5", "#bcbd22", "#f7b6d2", "#393b79")
 
 
+# Hatching of transient members (over the colour of the period they settle on).
+_HATCH_COLOUR = "#333333"
+
+
 def _grid_axes(x, y):
     """(xs, ys, index) if the points form a full product grid, else None."""
     xs, xi = np.unique(x, return_inverse=True)
@@ -368,11 +413,15 @@ def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, l
     - `legend`: draw a legend of the categories present.
 
     Axis labels are the paper's symbols ($\nu$, $B$, $\zeta$, $\eta$, ...). A full product
-    grid is drawn with `pcolormesh`, any other set of points as a scatter plot. Failed members
-    are drawn black, never hidden.
+    grid is drawn with `pcolormesh`, any other set of points as a scatter plot (markers sized
+    by their number, `gearjax.plot.marker_size`). Each period has its colour; a transient
+    member ("transient → period p") has the colour of the period it settles on, hatched
+    ("periodic → aperiodic": grey, hatched); quasi-periodic is green, chaotic red, unresolved
+    grey; failed members are drawn black, never hidden. The legend sits right of the axes.
 
     **Returns:** the axes.
     """
+    import matplotlib.collections as mcollections
     import matplotlib.colors as mcolors
     import matplotlib.patches as mpatches
     import matplotlib.pyplot as plt
@@ -386,23 +435,31 @@ def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, l
             raise ValueError(f"{n!r} is not a parameter of the map; allowed: {names}")
     code = np.asarray(result.code)
     period = np.asarray(result.period)
-    # Categories: one per period present, then the other regimes.
+    # Categories: one per period present, then the transients (by the period they settle on),
+    # then the other regimes.
+    order = {Regime.PERIODIC: 0, Regime.TRANSIENT: 1, Regime.QUASIPERIODIC: 2,
+             Regime.CHAOTIC: 3, Regime.UNRESOLVED: 4, Regime.FAILED: 5}
     keys = sorted({(int(c), int(p)) for c, p in zip(code, period)},
-                  key=lambda k: (k[0] != Regime.PERIODIC, k[0] == Regime.FAILED, k[1], k[0]))
+                  key=lambda k: (order[Regime(k[0])], k[1] == 0 and k[0] == Regime.TRANSIENT,
+                                 k[1]))
     cat = {k: i for i, k in enumerate(keys)}
     fixed = {Regime.QUASIPERIODIC: "#2ca02c", Regime.CHAOTIC: "#d62728",
              Regime.UNRESOLVED: "#bbbbbb", Regime.FAILED: "#000000"}
+    # One colour per period, periodic or settled on: a transient has its period's colour.
+    periods = sorted({k[1] for k in keys if k[0] in (Regime.PERIODIC, Regime.TRANSIENT)
+                      and k[1] > 0})
+    period_colour = {p: _PERIOD_COLOURS[j % len(_PERIOD_COLOURS)] for j, p in enumerate(periods)}
     colours = []
-    j = 0
     for k in keys:
-        if k[0] == Regime.PERIODIC:
-            colours.append(_PERIOD_COLOURS[j % len(_PERIOD_COLOURS)])
-            j += 1
+        if k[0] in (Regime.PERIODIC, Regime.TRANSIENT):
+            colours.append(period_colour.get(k[1], fixed[Regime.UNRESOLVED]))
         else:
             colours.append(fixed[Regime(k[0])])
+    hatched = [k[0] == Regime.TRANSIENT for k in keys]
     cmap = mcolors.ListedColormap(colours)
     norm = mcolors.BoundaryNorm(np.arange(len(keys) + 1) - 0.5, len(keys))
     c = np.array([cat[(int(a), int(b))] for a, b in zip(code, period)])
+    transient = code == Regime.TRANSIENT
 
     if ax is None:
         # Constrained layout keeps the legend (outside the axes, on the right) in the figure.
@@ -410,11 +467,23 @@ def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, l
     px = np.asarray(result.params[x])
     py = np.asarray(result.params[y]) if y is not None else np.zeros_like(px)
     axes = _grid_axes(px, py)
+    hatch = dict(hatch="////", edgecolor=_HATCH_COLOUR, linewidth=0.0)
     if axes is not None:
         xs, ys, index = axes
-        ax.pcolormesh(_edges(xs), _edges(ys), c[index], cmap=cmap, norm=norm)
+        ex, ey = _edges(xs), _edges(ys)
+        ax.pcolormesh(ex, ey, c[index], cmap=cmap, norm=norm)
+        rows, cols = np.nonzero(transient[index])
+        if rows.size:
+            # Transient cells: hatched over their period's colour.
+            verts = [[(ex[j], ey[i]), (ex[j + 1], ey[i]), (ex[j + 1], ey[i + 1]),
+                      (ex[j], ey[i + 1])] for i, j in zip(rows, cols)]
+            ax.add_collection(mcollections.PolyCollection(verts, facecolors="none", **hatch))
     else:
-        ax.scatter(px, py, c=c, cmap=cmap, norm=norm, s=12, marker="s")
+        size = marker_size(px.size) * 2
+        ax.scatter(px, py, c=c, cmap=cmap, norm=norm, s=size, marker="s", linewidths=0)
+        if transient.any():
+            ax.scatter(px[transient], py[transient], s=size, marker="s", facecolors="none",
+                       **hatch)
     ax.set_xlabel(symbol(x))
     if y is not None:
         ax.set_ylabel(symbol(y))
@@ -423,8 +492,8 @@ def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, l
     if title is not None:
         ax.set_title(title)
     if legend:
-        handles = [mpatches.Patch(color=colours[i], label=regime_label(*k))
+        handles = [mpatches.Patch(facecolor=colours[i], label=regime_label(*k),
+                                  **(hatch if hatched[i] else {}))
                    for i, k in enumerate(keys)]
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                  frameon=False)
+        legend_outside(ax, handles=handles)
     return ax

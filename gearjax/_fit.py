@@ -872,10 +872,6 @@ def write_fit_report(result: FitResult, out_dir, ts, te, *, name="fit"):
 
     **Returns:** `(json_path, png_path)`.
     """
-    # A standalone Figure, not pyplot: the caller's backend (a notebook's inline one) and
-    # figure list stay as they were.
-    from matplotlib.figure import Figure
-
     ts = np.asarray(ts, dtype=np.float64)
     te = np.asarray(te, dtype=np.float64)
     if ts.shape != result.ts.shape or te.shape != ts.shape:
@@ -904,23 +900,40 @@ def write_fit_report(result: FitResult, out_dir, ts, te, *, name="fit"):
     }
     with open(json_path, "w") as handle:
         json.dump(report, handle, indent=2)
-    fig = Figure(figsize=(8, 5))
-    ax, axr = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
-    ax.plot(ts, te, ".", ms=3, color="0.5", label="data")
-    ax.plot(ts, result.te_fit, "-", lw=1, color="C0", label="fit")
-    for t_seg in ts[np.searchsorted(ts, _segment_starts(result))][1:]:
-        ax.axvline(t_seg, color="0.85", lw=0.8, zorder=0)
-    ax.set_ylabel("transmission error")
-    ax.legend(loc="upper right")
-    ax.set_title(", ".join(f"{n} = {result.params[n]:.4g} ± {result.stderr[n]:.2g}"
-                           for n in result.names), fontsize=9)
-    axr.plot(ts, result.residuals, ".", ms=2, color="C3")
-    axr.axhline(0.0, color="0.5", lw=0.8)
-    axr.set_xlabel("t (dimensionless)")
-    axr.set_ylabel("fit − data")
-    fig.tight_layout()
+    fig = _fit_figure(result, ts, te)
     fig.savefig(png_path, dpi=120)
     return json_path, png_path
+
+
+def _fit_figure(result, ts, te):
+    """The report's figure: data and fit (segment starts marked), residuals below; legends
+    outside the axes, parameters by their symbols in the title."""
+    # A standalone Figure, not pyplot: the caller's backend (a notebook's inline one) and
+    # figure list stay as they were.
+    from matplotlib.figure import Figure
+
+    from .plot import legend_outside, marker_size, symbol
+
+    # Constrained layout: the legends, outside the axes on the right, stay in the figure.
+    fig = Figure(figsize=(9, 5), layout="constrained")
+    ax, axr = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    ms = float(np.sqrt(marker_size(ts.size)))  # plot's markersize is a diameter
+    ax.plot(ts, te, ".", ms=ms, color="0.5", label="data")
+    ax.plot(ts, result.te_fit, "-", lw=1, color="C0", label="fit")
+    starts = ts[np.searchsorted(ts, _segment_starts(result))][1:]
+    for k, t_seg in enumerate(starts):
+        ax.axvline(t_seg, color="0.85", lw=0.8, zorder=0,
+                   label="segment start" if k == 0 else None)
+    ax.set_ylabel("transmission error")
+    legend_outside(ax, fontsize=8)
+    ax.set_title(", ".join(f"{symbol(n)} = {result.params[n]:.4g} ± {result.stderr[n]:.2g}"
+                           for n in result.names), fontsize=9)
+    axr.plot(ts, result.residuals, ".", ms=0.7 * ms, color="C3", label="fit − data")
+    axr.axhline(0.0, color="0.5", lw=0.8)
+    axr.set_xlabel("t (dimensionless)")
+    axr.set_ylabel("residual")
+    legend_outside(axr, fontsize=8)
+    return fig
 
 
 def _segment_starts(result):

@@ -22,6 +22,7 @@ from ._models._base import dynamic_load
 from ._models.muller import MullerModel
 from ._models.sato import SatoModel
 from ._options import IntegrationOptions, merge_options
+from .plot import marker_alpha, marker_size
 
 _COMMON = dict(nu=1.5, B=3.5, B0=1.0, theta=0.0)
 
@@ -160,14 +161,14 @@ def distinct_points(points, tol=1e-5) -> int:
 
 def _describe(case, model):
     parts = [f"{sym}={float(getattr(model, k)):g}" for k, sym in
-             (("nu", "ν"), ("zeta", "ζ"), ("B", "B"), ("B0", "B0"), ("eta", "η"))]
+             (("nu", "ν"), ("zeta", "ζ"), ("B", "B"), ("B0", "B₀"), ("eta", "η"))]
     if isinstance(model, SatoModel):
         parts.append(f"k: {model.stiffness}")
     else:
         parts += [f"a={float(model.a):g}", f"b={float(model.b):g}",
                   f"ε={float(model.contact_ratio):g}"]
         if "f_pi" in case.params:
-            parts.append(f"pitch errors U(±{case.params['f_pi']:g}), z={model.z}, "
+            parts.append(f"pitch errors $f_{{pi}}$ ~ U(±{case.params['f_pi']:g}), z={model.z}, "
                          f"key {case.params.get('seed')}")
     return ", ".join(parts)
 
@@ -177,7 +178,8 @@ def _section_label(p):
 
 
 def _plot_case(case, model, sections, traj_ts, traj_ys, load, path):
-    """The paper's panels: one (a) per section, (b) phase plane, (c) dynamic load."""
+    """The paper's panels: one (a) per section, (b) phase plane, (c) dynamic load; saved to
+    `path`. Returns the `Figure`."""
     # A standalone Figure (no pyplot, no backend switch): plt.show() in a notebook that calls
     # paper_figures keeps working.
     from matplotlib.figure import Figure
@@ -188,10 +190,11 @@ def _plot_case(case, model, sections, traj_ts, traj_ys, load, path):
     for i, (p, pts) in enumerate(sections.items()):
         ax = axes[i]
         tag = "(a)" if n_sec == 1 else f"(a{i + 1})"
-        # A periodic response has a few points: draw them big enough to be seen.
-        size = 4.0 if distinct_points(pts) < 50 else 1.5
-        ax.plot(pts[:, 0], pts[:, 1], ".", color="k", markersize=size, alpha=0.6)
-        ax.set(xlabel="x", ylabel="v = dx/dt",
+        # Sized by the distinct points: a periodic response's few points are big enough to see.
+        n = distinct_points(pts)
+        ax.scatter(pts[:, 0], pts[:, 1], s=marker_size(n), color="k", alpha=marker_alpha(n),
+                   linewidths=0, rasterized=True)
+        ax.set(xlabel="x", ylabel="ẋ",
                title=f"{tag} Poincaré map, {_section_label(p)} ({len(pts)} points)")
     ax = axes[n_sec]
     ax.plot(traj_ys[:, 0], traj_ys[:, 1], lw=0.5, color="C0")
@@ -200,7 +203,7 @@ def _plot_case(case, model, sections, traj_ts, traj_ys, load, path):
         if xb >= x_lo:  # a far-away back flank (η = 100) would squash the plot
             ax.axvline(xb, color="0.6", lw=0.8, ls="--")
     periods = (traj_ts[-1] - traj_ts[0]) / float(model.period)
-    ax.set(xlabel="x", ylabel="v", title=f"(b) phase plane, {periods:.0f} periods")
+    ax.set(xlabel="x", ylabel="ẋ", title=f"(b) phase plane, {periods:.0f} periods")
     ax = axes[n_sec + 1]
     ax.plot(traj_ts / float(model.period), load, lw=0.6, color="C3")
     ax.axhline(0.0, color="0.5", lw=0.8)
@@ -208,6 +211,7 @@ def _plot_case(case, model, sections, traj_ts, traj_ys, load, path):
     fig.suptitle(f"{case.title}: {_describe(case, model)}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    return fig
 
 
 def _model_fields(model):

@@ -2,10 +2,17 @@
 
 import numpy as np
 
+from .plot import legend_outside, marker_size, symbol
+
 __all__ = ["plot_branch"]
 
 _MARKERS = {"fold": ("o", "LP"), "period_doubling": ("s", "PD"), "branch_point": ("^", "BP")}
-_COMPONENTS = {0: "x", 1: "v"}
+_KIND_NAMES = {"fold": "fold", "period_doubling": "period doubling",
+               "branch_point": "branch point"}
+_COMPONENTS = {0: "x", 1: "ẋ"}
+# gids of the artists `plot_branch` draws; the legend is rebuilt from them on every call, so a
+# second branch on the same axes adds its entries to one legend.
+_GID = "gearjax.plot_branch"
 
 
 def _section_indices(periods: int, segments: int):
@@ -20,16 +27,21 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
                 **line_kwargs):
     r"""Draw a `Branch`: stable parts solid, unstable parts dashed, bifurcations marked.
 
+    A legend outside the axes (on the right) explains the line styles (stable, unstable), the
+    bifurcation markers present and the overlay, with one entry per labelled branch; drawing a
+    second branch on the same axes updates it.
+
     **Arguments:**
 
     - `branch`: a `Branch` from `continuation` or `switch_branch`.
     - `ax`: a matplotlib `Axes` (default: a new figure's).
-    - `component`: which state component to draw, `0` ($x$) or `1` ($v$) of the stroboscopic
+    - `component`: which state component to draw, `0` ($x$) or `1` ($\dot x$) of the stroboscopic
       section points, or a callable `f(branch) -> array (n,)` (e.g. a response amplitude);
       bifurcation points are then placed by linear interpolation in arclength.
     - `overlay`: optional `(param_values, points)` from a brute-force sweep (e.g. Poincaré
-      points of `gearjax.poincare` after the transient), drawn as small dots; `points` of shape
-      `(k,)` or `(k, 2)` (then `component` is taken), `param_values` of shape `(k,)`.
+      points of `gearjax.poincare` after the transient), drawn as dots sized by their number
+      (`gearjax.plot.marker_size`); `points` of shape `(k,)` or `(k, 2)` (then `component` is
+      taken), `param_values` of shape `(k,)`.
     - `color`, `label`: of the branch (one legend entry per branch, on a stable part if any).
     - `annotate`: label the bifurcation points (`LP` fold, `PD` period doubling, `BP` branch
       point) with their parameter values.
@@ -57,12 +69,13 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
         idx = (_section_indices(branch.periods, branch.segments) if all_section_points
                else [0])
         curves = [np.asarray(branch.segment_states[:, i, comp], float) for i in idx]
-        comp_name = f"{_COMPONENTS[comp]}(t = 0 mod T)" if len(idx) == branch.periods else \
-            f"{_COMPONENTS[comp]}(t = 0 mod {branch.periods}T)"
+        comp_name = f"{_COMPONENTS[comp]} at t = nT" if len(idx) == branch.periods else \
+            f"{_COMPONENTS[comp]} at t = n·{branch.periods}T"
     else:
         raise ValueError(f"component = {component!r}; allowed: 0 (x), 1 (v) or a callable")
     if ax is None:
-        _, ax = plt.subplots()
+        # Constrained layout keeps the legend (outside the axes) inside the figure.
+        _, ax = plt.subplots(layout="constrained")
     stable = np.asarray(branch.stable, bool)
     if color is None:
         color = ax._get_lines.get_next_color()
@@ -76,7 +89,7 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
             sl = slice(a, max(b, a) + 1)
             ax.plot(params[sl], values[sl], linestyle="-" if stable[a] else "--", color=color,
                     label=label if (k == label_run and values is curves[0]) else None,
-                    **line_kwargs)
+                    gid=f"{_GID}:{'stable' if stable[a] else 'unstable'}", **line_kwargs)
     s_branch = np.asarray(branch.arclength, float)
     for bp in branch.bifurcations:
         marker, short = _MARKERS.get(bp.kind, ("x", bp.kind))
@@ -87,7 +100,8 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
                   if i < bp.segment_states.shape[0]]
         for j, y in enumerate(ys):
             ax.plot([bp.param_value], [y], marker=marker, linestyle="none", color="k",
-                    markerfacecolor="none" if bp.kind == "fold" else "k", markersize=6)
+                    markerfacecolor="none" if bp.kind == "fold" else "k", markersize=6,
+                    gid=f"{_GID}:bif:{bp.kind}")
             if annotate and j == 0:
                 ax.annotate(f"{short} {bp.param_value:.6g}", (bp.param_value, y),
                             textcoords="offset points", xytext=(4, 4), fontsize=7)
@@ -102,9 +116,29 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
         if pts.shape != pv.shape:
             raise ValueError(
                 f"overlay: param_values {pv.shape} and points {pts.shape} do not match")
-        kw = dict(s=1.5, color="0.4", alpha=0.7, linewidths=0, zorder=0)
+        kw = dict(s=marker_size(pv.size), color="0.4", alpha=0.7, linewidths=0, zorder=0,
+                  label="Poincaré points (sweep)")
         kw.update(overlay_kwargs or {})
         ax.scatter(pv, pts, **kw)
-    ax.set_xlabel(branch.param)
+    ax.set_xlabel(symbol(branch.param))
     ax.set_ylabel(comp_name)
+    _branch_legend(ax)
     return ax
+
+
+def _branch_legend(ax):
+    """One legend for everything `plot_branch` drew on `ax`: the labelled branches and the
+    overlay, then the line styles and bifurcation kinds present."""
+    from matplotlib.lines import Line2D
+
+    handles, _ = ax.get_legend_handles_labels()
+    gids = {str(line.get_gid()) for line in ax.get_lines()}
+    for style, name in (("-", "stable"), ("--", "unstable")):
+        if f"{_GID}:{name}" in gids:
+            handles.append(Line2D([], [], color="0.25", linestyle=style, label=name))
+    for kind, (marker, short) in _MARKERS.items():
+        if f"{_GID}:bif:{kind}" in gids:
+            handles.append(Line2D([], [], color="k", marker=marker, linestyle="none",
+                                  markerfacecolor="none" if kind == "fold" else "k",
+                                  markersize=6, label=f"{short}: {_KIND_NAMES[kind]}"))
+    legend_outside(ax, handles=handles, fontsize=8)

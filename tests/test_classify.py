@@ -138,10 +138,78 @@ def test_regime_label():
     assert regime_label(Regime.PERIODIC, 4) == "period 4"
     assert regime_label(Regime.CHAOTIC) == "chaotic"
     assert regime_label(Regime.FAILED) == "failed"
+    assert regime_label(Regime.TRANSIENT, 2) == "transient → period 2"
+    assert regime_label(Regime.TRANSIENT, 0) == "periodic → aperiodic"
+    # The existing codes keep their numbers (saved results and checkpoints hold them).
+    assert [int(r) for r in Regime] == [0, 1, 2, 3, 4, 5]
+
+
+def test_transient_window_rule():
+    """A periodic tail of at least n // 8 points (and two cycles) after an aperiodic start:
+    TRANSIENT with the tail's period; a shorter tail is not enough; a periodic head followed
+    by aperiodic points: TRANSIENT with period 0."""
+    rng = np.random.default_rng(5)
+    n = 96  # n // 8 = 12
+    cycle = _cycle(3, 40, rng)
+    start = rng.normal(size=(n, 2))
+    settles = np.concatenate([start[:n - 12], cycle[:12]])
+    too_short = np.concatenate([start[:n - 11], cycle[:11]])
+    leaves = np.concatenate([cycle[:12], start[:n - 12]])
+    c = classify(np.stack([settles, too_short, leaves, _cycle(3, n, rng)]))
+    np.testing.assert_array_equal(
+        c.code, [Regime.TRANSIENT, Regime.UNRESOLVED, Regime.TRANSIENT, Regime.PERIODIC])
+    np.testing.assert_array_equal(c.period, [3, 0, 0, 3])
+    # With exponents too: the window rule comes before the exponent rules.
+    c = classify(np.stack([settles, too_short]), np.array([0.01, 0.01]),
+                 np.array([0.02, 0.02]))
+    np.testing.assert_array_equal(c.code, [Regime.TRANSIENT, Regime.QUASIPERIODIC])
+    # Records too short for windows (n < 8) keep the old rules: an aperiodic start and a
+    # constant tail of four points is not a transient.
+    short = np.concatenate([start[:3], np.repeat(cycle[:1], 4, axis=0)])
+    assert int(classify(short, max_period=3).code) == Regime.UNRESOLVED
+    assert int(classify(np.concatenate([short, cycle[:1]]), max_period=3).code) \
+        == Regime.TRANSIENT
 
 
 # -------------------------------------------------------------------------------------------------
 # known answers from integrations
+
+
+def test_run_that_settles_late_is_transient_not_quasiperiodic():
+    """The paper's Fig. 3 set (rectangular stiffness, ζ = 0.02, η = 7) from the zero state,
+    800 mesh periods from t = 0 (Tsit5 at 1e-10): a chaotic transient that ends on the period-2
+    orbit after 394 periods (measured). Before `Regime.TRANSIENT` it was called quasi-periodic:
+    its λ1 (+0.017, measured) averages chaos and the orbit, and the block spread (0.018) is
+    large because the blocks disagree, so |λ1| <= 3 s1."""
+    import diffrax
+
+    case = next(c for c in gearjax.SATO_CASES if c.name == "fig3")
+    model = case.model()
+    kw = dict(rtol=1e-10, atol=1e-10, solver=diffrax.Tsit5())
+    ys = np.asarray(gearjax.poincare(model, np.zeros(2), 0, 800, **kw).ys)
+    lyap = lyapunov_spectrum(model, np.zeros(2), 0, 800, n_blocks=10, **kw)
+    lam, s1 = float(lyap.exponents[0]), float(lyap.spread[0])
+    # The facts, by numpy: where the period-2 closure last fails.
+    scale = max(1.0, float(np.abs(ys).max()))
+    settle = np.flatnonzero(np.abs(ys[2:] - ys[:-2]).max(axis=1) >= 1e-6 * scale)[-1] + 1
+    assert 300 < settle <= 800 - 800 // 8  # a chaotic start, a periodic tail >= n / 8
+    # The exponents alone, by the old rule, say quasi-periodic.
+    assert s1 > 5e-3 and abs(lam) <= 3 * s1
+    c = classify(ys, lyap)
+    assert (int(c.code), int(c.period)) == (Regime.TRANSIENT, 2)
+    assert regime_label(c.code, c.period) == "transient → period 2"
+    # As before: the settled end alone (the last quarter) is the period-2 orbit; the chaotic
+    # head alone is aperiodic (unresolved by its points, chaotic with a chaotic run's exponent,
+    # λ1 = 0.10 ± 0.003 for this set from (0, 0) on the lane engine).
+    tail = classify(ys[-200:])
+    assert (int(tail.code), int(tail.period)) == (Regime.PERIODIC, 2)
+    head = ys[:settle - 10]
+    assert int(classify(head).code) == Regime.UNRESOLVED
+    assert int(classify(head, 0.10, 0.003).code) == Regime.CHAOTIC
+    # The real periodic tail followed by the real chaotic head: a run that leaves the orbit.
+    leaves = classify(np.concatenate([ys[settle:settle + 150], head]))
+    assert (int(leaves.code), int(leaves.period)) == (Regime.TRANSIENT, 0)
+    assert regime_label(leaves.code, leaves.period) == "periodic → aperiodic"
 
 
 def _lorenz_np(t, y):

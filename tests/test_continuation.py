@@ -327,7 +327,7 @@ def test_plot_branch(fold_branches, pd_branches):
     texts = [t.get_text() for t in ax.texts]
     assert any("fold" in t.lower() or "LP" in t for t in texts)
     assert len(ax.collections) >= 1  # overlay dots
-    assert ax.get_xlabel() == "nu"
+    assert ax.get_xlabel() == "ν"  # gearjax.plot.SYMBOLS
     plot_branch(pd_branches[0], ax=ax, component=1, label="period 1")
     plt.close(fig)
     with pytest.raises(ValueError, match="component"):
