@@ -33,12 +33,13 @@ def symbol(name: str) -> str:
 
 
 def marker_size(n: int) -> float:
-    r"""Scatter marker area (points²) for `n` points: $400/\sqrt n$, clipped to [0.5, 25].
+    r"""Scatter marker area (points²) for `n` points: $4500/n$, clipped to [1, 25].
 
-    Ten points get 25 (a 5-point dot), 1000 get 12.6, 10 000 get 4, a million 0.5: a small
-    sweep stays visible and a large one does not blot out its structure.
+    Constant ink: the points together cover about the same area whatever their number. Up to
+    180 points get 25 (a 5-point dot), 2000 get 2.25 (the paper's Poincaré maps), 4500 and
+    more get 1 (never below a point, so a large sweep's points stay visible).
     """
-    return float(np.clip(400.0 / np.sqrt(max(int(n), 1)), 0.5, 25.0))
+    return float(np.clip(4500.0 / max(int(n), 1), 1.0, 25.0))
 
 
 def marker_alpha(n: int) -> float:

@@ -128,13 +128,12 @@ def test_bifurcation_marker_size_follows_the_number_of_points(members, records):
     n = members * records
     assert points.get_offsets().shape[0] == n
     size, alpha = float(points.get_sizes()[0]), points.get_alpha()
-    assert size == gearjax.plot.marker_size(n) == pytest.approx(
-        np.clip(400 / np.sqrt(n), 0.5, 25))
+    assert size == gearjax.plot.marker_size(n) == pytest.approx(np.clip(4500 / n, 1, 25))
     assert alpha == gearjax.plot.marker_alpha(n)
     if n == 10:
         assert size == 25.0 and alpha == 1.0  # a 5-point dot: visible, not a pixel
     else:
-        assert size == pytest.approx(4.0) and alpha == 0.35
+        assert size == 1.0 and alpha == 0.35  # the floor: one point across, still visible
     # An explicit size and opacity win.
     ax2 = gj.plot_bifurcation(res, s=0.3, alpha=0.2)
     assert float(ax2.collections[0].get_sizes()[0]) == 0.3
