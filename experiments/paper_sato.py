@@ -2,16 +2,16 @@
 
     python experiments/paper_sato.py --out figures
 
-Same as `python -m gearjax paper --cases fig1,fig2,fig3,fig4,sato6c,constant_load --out
-figures` (this script passes its arguments on to that command). Writes one PNG per parameter
-set (Poincaré map, phase plane, dynamic load) and the numbers behind it as NPZ.
+`gearjax.paper_figures` on `gearjax.SATO_CASES` (the same as `python -m gearjax paper --cases
+fig1,fig2,fig3,fig4,sato6c,constant_load --out figures`): one PNG per parameter set (Poincaré
+map, phase plane, dynamic load), the numbers behind it as NPZ, and `summary.json` (per case the
+load range, whether the teeth separate or touch on the back flank, how many distinct points the
+section has). Integration: `gearjax.IntegrationOptions()` unless `--solver`, `--rtol`, `--atol`.
 """
 
-import sys
+from paper_muller import run
 
-from gearjax._cli import main as gearjax_command  # the `gearjax` console-script entry point
-
-CASES = ["--cases", "fig1,fig2,fig3,fig4,sato6c,constant_load"]
+import gearjax as gj
 
 if __name__ == "__main__":
-    sys.exit(gearjax_command(["paper", *CASES, *sys.argv[1:]]))
+    run(gj.SATO_CASES, __doc__)

@@ -46,7 +46,7 @@ import sys
 _COMPILE_CACHE = True
 
 _MODELS = ("sato", "muller")
-_SOLVERS = ("tsit5", "dopri5", "dopri8", "kvaerno5")
+_SOLVERS = ("kvaerno5", "tsit5", "dopri5", "dopri8")
 # The paper's parameter set of each --model (a `gearjax.PaperCase` name).
 _DEFAULT_CASE = dict(sato="fig1", muller="fig8")
 
@@ -89,8 +89,18 @@ class _Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
 
     def error(self, message):
-        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} "
-                     "--help)\n")
+        # "argument --rtol: 'x' is not a number" -> "--rtol 'x' is not a number", the form of
+        # the commands' own messages.
+        message = " ".join(message.split())
+        if message.startswith("argument ") and ": " in message:
+            option, _, rest = message[len("argument "):].partition(": ")
+            message = f"{option.split('/')[0]} {rest}"
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def _check_value(self, action, value):
+        if action.choices is not None and value not in action.choices:
+            allowed = ", ".join(map(str, action.choices))
+            raise argparse.ArgumentError(action, f"{value!r} is not known; allowed: {allowed}")
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):

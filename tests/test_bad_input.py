@@ -412,8 +412,8 @@ def test_cli_fit_user_errors(cli, tmp_path):
 
 
 def test_cli_argparse_errors_are_exit_status_2(cli, tmp_path):
-    # argparse's own checks (types, choices, required options) keep its behaviour: status 2.
+    # argparse's own checks (types, choices, required options): one line, status 2.
     code, err = cli(["sweep", "--record", "x", "--param", "nu=1:2:3"])
-    assert code == 2 and "argument --record" in err and "Traceback" not in err
+    _assert_usage_error(code, err, "--record 'x'", "integer")
     code, err = cli(["continue", "--param", "nu", "--bounds", "1,2", "--direction", "0"])
-    assert code == 2 and "argument --direction" in err
+    _assert_usage_error(code, err, "--direction 0", "allowed: -1, 1")

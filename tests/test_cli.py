@@ -12,9 +12,9 @@ from paper_params import sato_ref, section_times
 from gearjax._cli import main as cli_main
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# The command line's model defaults (gearjax/_cli.py: the paper's common values, zeta = 0.02,
-# eta = 7, the trapezoidal law), written out as literals.
-CLI_DEFAULTS = dict(zeta=0.02, nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="trapezoidal")
+# The command line's default Sato model (gearjax/_cli.py: the paper's Fig. 1 set, the README's
+# model), written out as literals.
+CLI_DEFAULTS = dict(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0, stiffness="trapezoidal")
 
 
 def _cli(*args, timeout=600):
@@ -28,9 +28,10 @@ def test_paper_command_writes_every_figure(tmp_path):
     out = _cli("paper", "--out", str(tmp_path), "--transient", "3", "--record", "6")
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert set(summary) == {"fig1", "fig2", "fig3", "fig4", "sato6c", "constant_load",
-                            "fig5", "fig6", "fig7", "fig8", "random_pitch"}
-    for name in summary:
+    assert set(summary) - {"provenance"} == {"fig1", "fig2", "fig3", "fig4", "sato6c",
+                                             "constant_load", "fig5", "fig6", "fig7", "fig8",
+                                             "random_pitch"}
+    for name in set(summary) - {"provenance"}:
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
         with np.load(tmp_path / f"{name}.npz") as z:
             # random_pitch: round(6 / 4) points every z = 17 periods.
@@ -39,6 +40,10 @@ def test_paper_command_writes_every_figure(tmp_path):
             assert z["load"].shape == z["t"].shape
     # Figs. 2 and 8: the paper reports back-flank contact (negative dynamic load).
     assert summary["fig2"]["min_load"] < 0 and summary["fig8"]["min_load"] < 0
+    prov = summary.pop("provenance")
+    assert prov["command"] == "paper" and prov["models"]["fig2"]["eta"] == 14.0
+    with np.load(tmp_path / "fig2.npz") as z:
+        assert json.loads(str(z["provenance"]))["model"]["eta"] == 14.0
 
 
 def test_sweep_command(tmp_path):
@@ -57,6 +62,13 @@ def test_sweep_command(tmp_path):
     assert summary["max_lambda1"] == pytest.approx(float(np.max(np.load(
         tmp_path / "sweep.npz")["exponents"][:, 0])))
     assert (tmp_path / "sweep.png").stat().st_size > 10_000
+    assert (tmp_path / "regime_map.png").stat().st_size > 10_000
+    assert (tmp_path / "sweep.nc").stat().st_size > 0
+    with np.load(tmp_path / "sweep.npz") as z:
+        prov = json.loads(str(z["provenance"]))
+    assert prov["model"]["zeta"] == 0.08 and prov["command"] == "sweep"
+    assert prov["argv"][-2:] == ["--out", str(tmp_path)]
+    assert summary["provenance"]["options"]["solver"] == "Tsit5"
 
 
 @pytest.fixture
@@ -82,14 +94,29 @@ def _check_against_reference(path, settings, names, n_transient, n_record):
     return values
 
 
+def _png_provenance(path):
+    """The provenance JSON of a PNG written by the command line (its Description text)."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return json.loads(im.text["Description"])
+
+
 def test_sweep_command_values_match_reference_for_a_list(cli, tmp_path):
-    assert cli(["sweep", "--param", "nu=1.3,1.5,1.8", "--set", "zeta=0.08", "--transient", "2",
-                "--record", "3", "--rtol", "1e-10", "--atol", "1e-10",
+    # The default model (the paper's Fig. 1 set) with --classify: a regime strip over nu.
+    assert cli(["sweep", "--param", "nu=1.3,1.5,1.8", "--transient", "2", "--record", "3",
+                "--rtol", "1e-10", "--atol", "1e-10", "--classify",
                 "--out", str(tmp_path)]) == 0
-    values = _check_against_reference(tmp_path / "sweep.npz", dict(zeta=0.08), ["nu"], 2, 3)
+    values = _check_against_reference(tmp_path / "sweep.npz", {}, ["nu"], 2, 3)
     np.testing.assert_array_equal(values["nu"], [1.3, 1.5, 1.8])
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["n"] == 3 and summary["failed"] == 0 and summary["params"] == ["nu"]
+    assert sum(summary["regimes"].values()) == 3
+    assert (tmp_path / "regime_map.png").stat().st_size > 5_000
+    # The default checkpoint (<out>/checkpoint) is gone once the sweep has finished.
+    assert not (tmp_path / "checkpoint").exists()
+    prov = _png_provenance(tmp_path / "regime_map.png")
+    assert prov["options"]["rtol"] == 1e-10 and prov["options"]["atol"] == 1e-10
 
 
 def test_sweep_command_values_match_reference_on_a_grid(cli, tmp_path):
@@ -97,13 +124,19 @@ def test_sweep_command_values_match_reference_on_a_grid(cli, tmp_path):
     # --set (the stiffness law) reaches the model too.
     assert cli(["sweep", "--param", "nu=1.4,1.7", "--param", "eta=2:7:2", "--grid",
                 "--set", "zeta=0.05", "--set", "stiffness=rectangular", "--transient", "1",
-                "--record", "3", "--rtol", "1e-10", "--atol", "1e-10",
+                "--record", "3", "--rtol", "1e-10", "--atol", "1e-10", "--classify",
                 "--out", str(tmp_path)]) == 0
     settings = dict(zeta=0.05, stiffness="rectangular")
     values = _check_against_reference(tmp_path / "sweep.npz", settings, ["nu", "eta"], 1, 3)
     np.testing.assert_array_equal(values["nu"], [1.4, 1.4, 1.7, 1.7])
     np.testing.assert_array_equal(values["eta"], [2.0, 7.0, 2.0, 7.0])
     assert (tmp_path / "sweep.png").stat().st_size > 10_000  # the two-parameter map
+    assert (tmp_path / "regime_map.png").stat().st_size > 10_000  # the 2-D regime map
+    prov = _png_provenance(tmp_path / "sweep.png")
+    assert prov["model"]["zeta"] == 0.05 and prov["model"]["stiffness"] == "rectangular"
+    with np.load(tmp_path / "sweep.npz") as z:
+        assert json.loads(str(z["provenance"]))["model"] == prov["model"]
+        assert z["regime"].shape == (4,)
 
 
 def test_command_line_keeps_compiled_programs_on_disk(tmp_path):
@@ -135,6 +168,7 @@ def test_orbit_and_continue_commands(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     info = json.loads((tmp_path / "orbit.json").read_text())
     assert info["converged"] and info["stable"]
+    assert info["provenance"]["model"]["zeta"] == 0.2
     # Liouville: the multipliers' product is exp(-2 zeta T).
     prod = np.prod(info["abs_multipliers"])
     assert abs(prod - np.exp(-2 * 0.2 * 2 * np.pi / 1.5)) < 1e-8
@@ -149,6 +183,8 @@ def test_orbit_and_continue_commands(tmp_path):
     # orbit, agrees with the package to ~1e-9): a reference value, not the package's output.
     assert abs(bifs[0]["value"] - 0.1674147) < 1e-4
     assert (tmp_path / "c" / "branch.png").exists()
+    with np.load(tmp_path / "c" / "branch.npz") as z:
+        assert json.loads(str(z["provenance"]))["command"] == "continue"
 
 
 @pytest.mark.slow
@@ -172,6 +208,8 @@ def test_fit_command(tmp_path):
     assert abs(report["params"]["B"] - 3.5) < 0.07
     assert "loss" in out.stderr  # the progress display
     assert (tmp_path / "fit" / "fit.png").exists()
+    assert report["provenance"]["command"] == "fit"
+    assert report["provenance"]["data"] == str(csv)
 
 
 @pytest.mark.slow
@@ -183,3 +221,178 @@ def test_lyapunov_command(tmp_path):
     assert abs(info["sum"] + 0.4) < 1e-6           # trace identity: sum = -2 zeta
     assert info["regime"] == "PERIODIC" and info["period"] == 1
     assert info["exponents"][0] < 0
+    assert info["provenance"]["model"]["zeta"] == 0.2
+
+
+# ---------------------------------------------------------------------------------------------
+# no surprises: user errors, help, defaults, Ctrl-C
+
+
+@pytest.fixture
+def cli_error(monkeypatch, capsys):
+    """Run the command line in-process on an argv that must fail; return (code, stderr)."""
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
+
+    def run(argv):
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as info:
+            cli_main(["--no-compile-cache", *argv])
+        return info.value.code, capsys.readouterr().err
+
+    return run
+
+
+SMALL = ["--transient", "1", "--record", "2"]
+
+
+# The cases of issue 14 (each a traceback, a silent acceptance or an unnamed option before) and
+# the other malformed values of the same options.
+@pytest.mark.parametrize("argv, needles", [
+    (["sweep", "--param", "nu=1.4:1.5:2", "--set", "damping=0.1", *SMALL],
+     ["--set damping=0.1", "allowed: zeta, nu, B, B0, eta"]),
+    (["continue", "--param", "nu", "--bounds", "0.1"], ["--bounds '0.1'", "lo,hi"]),
+    (["fit", "{tmp}/nope.csv"], ["data file", "nope.csv", "No such file"]),
+    (["fit", "{tmp}/binary.csv"], ["binary.csv"]),
+    (["orbit", "--guess", "abc"], ["--guess 'abc'", "x,v"]),
+    (["sweep", "--param", "nu=1.4:1.5:2", "--param", "nu=1.2:1.3:2", *SMALL],
+     ["--param 'nu=1.2:1.3:2'", "twice"]),
+    (["sweep", "--param", "nu=1.4:1.5:2", "--grid", *SMALL], ["--grid", "exactly two --param"]),
+    (["sweep", "--param", "nu=1.4:1.5:2", "--set", "zeta=-1", *SMALL],
+     ["--set", "zeta = -1.0 is out of range", "zeta >= 0"]),
+    (["orbit", "--set", "zeta=-1"], ["zeta = -1.0 is out of range"]),
+    (["orbit", "--solver", "rk4"], ["--solver 'rk4'", "allowed: kvaerno5, tsit5"]),
+    (["orbit", "--rtol", "abc"], ["--rtol 'abc'", "0 < value < 1"]),
+    (["sweep", "--param", "nu=1,2", "--rtol", "-1"], ["--rtol '-1'", "0 < value < 1"]),
+    (["lyapunov", "--atol", "2"], ["--atol '2'", "0 < value < 1"]),
+    (["sweep", "--param", "nu=1,2", "--model", "gear"], ["--model 'gear'", "sato, muller"]),
+    (["sweep", "--param", "nu=1,2", "--chunk-size", "0"], ["--chunk-size '0'", ">= 1"]),
+    (["sweep", "--param", "nu=1,2", "--set", "zeta=0.1", "--set", "zeta=0.2"],
+     ["--set 'zeta=0.2'", "twice"]),
+    (["sweep", "--param", "nu=1,2", "--param", "B=1,2,3"], ["--param", "nu (2 values)"]),
+    (["sweep", "--param", "nu=1,2", "--checkpoint", "{tmp}/ck", "--no-checkpoint"],
+     ["--no-checkpoint", "--checkpoint"]),
+    (["fit", "{tmp}/binary.csv", "--params", ","], ["--params ','"]),
+    (["paper", "--record", "0"], ["--record '0'", ">= 1"]),
+    (["continue", "--param", "nu", "--bounds", "1,2", "--step", "-0.1"], ["--step '-0.1'"]),
+])
+def test_user_errors_are_one_line_and_exit_2(cli_error, tmp_path, argv, needles):
+    (tmp_path / "binary.csv").write_bytes(bytes(range(256)) * 4)
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    if "--out" not in argv and argv[0] != "orbit" and argv[0] != "lyapunov":
+        argv += ["--out", str(tmp_path / "out")]
+    code, err = cli_error(argv)
+    assert code == 2, (code, err)
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"gearjax {argv[0]}: error: "), err
+    for needle in needles:
+        assert needle in lines[0], (needle, err)
+    assert not (tmp_path / "out").exists()
+
+
+_INTEGRATING = ("paper", "sweep", "orbit", "continue", "fit", "lyapunov")
+
+
+def _subparsers():
+    from gearjax._cli import build_parser
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if a.dest == "command"]
+    return parser, sub.choices
+
+
+def test_every_option_has_help_with_its_default():
+    parser, commands = _subparsers()
+    assert set(commands) == set(_INTEGRATING)
+    for name, p in [("gearjax", parser), *commands.items()]:
+        formatter = p._get_formatter()
+        for action in p._actions:
+            if action.dest in ("help", "command") or not action.option_strings:
+                continue
+            text = formatter._get_help_string(action)
+            assert action.help and "default" in text, (name, action.option_strings, text)
+    for name in _INTEGRATING:
+        options = {o for a in commands[name]._actions for o in a.option_strings}
+        assert {"--solver", "--rtol", "--atol"} <= options, name
+        model = [a for a in commands[name]._actions if "--model" in a.option_strings]
+        assert name == "paper" or tuple(model[0].choices) == ("sato", "muller")
+    assert "--chunk-size" in {o for a in commands["sweep"]._actions for o in a.option_strings}
+    # The help states the default model with its numbers.
+    help_text = " ".join(commands["sweep"].format_help().split())
+    assert "Fig. 1 set (zeta=0.08, nu=1.5, B=3.5, B0=1, eta=7" in help_text
+    assert "stiffness=trapezoidal" in help_text
+
+
+@pytest.mark.parametrize("command", _INTEGRATING)
+def test_defaults_are_those_of_the_python_api(command):
+    import gearjax as gj
+    from gearjax._cli import _build_model, _integration, build_parser
+
+    required = dict(sweep=["--param", "nu=1,2"], continue_=["--param", "nu", "--bounds", "1,2"],
+                    fit=["te.csv"])
+    extra = required.get(command, required.get(command + "_", []))
+    args = build_parser().parse_args([command, *extra])
+    opts, api = _integration(args), gj.IntegrationOptions()
+    assert type(opts.solver) is type(api.solver)
+    assert (opts.rtol, opts.atol) == (api.rtol, api.atol)
+    # --atol and --rtol reach the options, each on its own.
+    args = build_parser().parse_args([command, *extra, "--atol", "1e-7"])
+    assert (_integration(args).rtol, _integration(args).atol) == (api.rtol, 1e-7)
+    args = build_parser().parse_args([command, *extra, "--rtol", "1e-8", "--solver", "dopri8"])
+    opts = _integration(args)
+    assert (opts.rtol, opts.atol) == (1e-8, api.atol)
+    assert type(opts.solver).__name__ == "Dopri8"
+    if command != "paper":
+        # The paper's Fig. 1 set (README), written out; and Fig. 8 for the Müller model.
+        sato = _build_model("sato", {})
+        expected = dict(CLI_DEFAULTS, theta=0.0, contact_ratio=1.5)
+        assert {k: getattr(sato, k) for k in expected} == expected
+        assert isinstance(sato, gj.SatoModel) and sato.smoothing is None
+        muller = _build_model("muller", {})
+        expected = dict(zeta=0.02, nu=1.5, B=3.5, B0=1.0, eta=7.0, a=20.0, b=2.0)
+        assert {k: float(getattr(muller, k)) for k in expected} == expected
+        assert isinstance(muller, gj.MullerModel) and not np.any(muller.pitch_errors)
+
+
+def test_ctrl_c_keeps_finished_chunks_and_prints_the_resume_command(cli_error, monkeypatch,
+                                                                    tmp_path, capsys):
+    import shlex
+
+    import gearjax._sweep as sweep_module
+
+    real, calls = sweep_module._lanes_chunk, []
+
+    def interrupted_after_one_chunk(*a, **k):
+        calls.append(1)
+        if len(calls) == 2 and interrupt:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    interrupt = True
+
+    monkeypatch.setattr(sweep_module, "_lanes_chunk", interrupted_after_one_chunk)
+    out = tmp_path / "out"
+    argv = ["sweep", "--param", "nu=1.3:1.6:4", *SMALL, "--chunk-size", "2", "--out", str(out)]
+    code, err = cli_error(argv)
+    assert code == 130, err
+    assert "Traceback" not in err
+    (line,) = err.strip().splitlines()
+    assert "interrupted; 1 finished chunk(s) kept in " + str(out / "checkpoint") in line
+    assert sorted(f for f in os.listdir(out / "checkpoint") if f.startswith("chunk_")) == [
+        "chunk_000000.npz"]
+    command = shlex.split(line.split("resume with: ")[1])
+    assert command[:3] == [sys.executable, "-m", "gearjax"]
+    assert command[3:] == ["--no-compile-cache", *argv]
+    # The printed command resumes: one chunk left to compute, the same numbers as a run
+    # without interruption.
+    calls.clear()
+    interrupt = False
+    assert cli_main(command[3:]) == 0
+    assert len(calls) == 1
+    assert not (out / "checkpoint").exists()
+    assert cli_main(["--no-compile-cache", *argv[:-1], str(tmp_path / "fresh"),
+                     "--no-checkpoint"]) == 0
+    with np.load(out / "sweep.npz") as a, np.load(tmp_path / "fresh" / "sweep.npz") as b:
+        np.testing.assert_array_equal(a["ys"], b["ys"])
+        np.testing.assert_array_equal(a["param_nu"], [1.3, 1.4, 1.5, 1.6])
