@@ -437,6 +437,7 @@ def _cmd_sweep(args):
                        every=args.every, chunk_size=args.chunk_size, checkpoint=checkpoint,
                        progress=True, lyapunov=args.lyapunov, classify=args.classify)
     except KeyboardInterrupt:
+        sys.stderr.write("\n")  # off the progress bar's line
         if checkpoint is None:
             kept = "nothing was kept (--no-checkpoint)"
         else:

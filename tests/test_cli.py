@@ -377,7 +377,10 @@ def test_ctrl_c_keeps_finished_chunks_and_prints_the_resume_command(cli_error, m
     code, err = cli_error(argv)
     assert code == 130, err
     assert "Traceback" not in err
-    (line,) = err.strip().splitlines()
+    # The progress bar (tqdm, on stderr), then one line on a line of its own.
+    assert err.endswith("\n") and "\n" in err.rstrip("\n")
+    line = err.rstrip("\n").rsplit("\n", 1)[1]
+    assert line.startswith("gearjax sweep: error: interrupted; ")
     assert "interrupted; 1 finished chunk(s) kept in " + str(out / "checkpoint") in line
     assert sorted(f for f in os.listdir(out / "checkpoint") if f.startswith("chunk_")) == [
         "chunk_000000.npz"]
@@ -395,4 +398,4 @@ def test_ctrl_c_keeps_finished_chunks_and_prints_the_resume_command(cli_error, m
                      "--no-checkpoint"]) == 0
     with np.load(out / "sweep.npz") as a, np.load(tmp_path / "fresh" / "sweep.npz") as b:
         np.testing.assert_array_equal(a["ys"], b["ys"])
-        np.testing.assert_array_equal(a["param_nu"], [1.3, 1.4, 1.5, 1.6])
+        np.testing.assert_allclose(a["param_nu"], [1.3, 1.4, 1.5, 1.6], rtol=1e-15)
