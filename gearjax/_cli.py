@@ -263,7 +263,8 @@ def _default_model_text(kind):
     """`the paper's Fig. 1 set: zeta=0.08, ...` for the help of --model and --set."""
     case = _default_case(kind)
     model = case.model()
-    names = [n for n in _parameter_names(kind) if hasattr(model, n)]
+    # (`z` of a model without pitch errors is 1: no number of teeth to show.)
+    names = [n for n in _parameter_names(kind) if hasattr(model, n) and n != "z"]
     shown = []
     for n in names:
         value = getattr(model, n)
@@ -275,6 +276,8 @@ def _default_model_text(kind):
         except (TypeError, ValueError):
             pass
         shown.append(f"{n}={value}")
+    if kind == "muller":
+        shown.append("no pitch errors")
     return f"the paper's {case.title.split(' (')[0]} set ({', '.join(shown)})"
 
 
@@ -488,6 +491,7 @@ def _sweep_figure(res, args):
     Poincaré points (a grid), with λ1 beside them when computed."""
     plt = _matplotlib()
     import gearjax as gj
+    from gearjax.plot import symbol
 
     names = list(res.params)
     lyap = res.exponents is not None
@@ -497,7 +501,7 @@ def _sweep_figure(res, args):
             gj.plot_bifurcation(res, names[0], component=comp, ax=ax)
         if lyap:
             _plot_exponent(axes[2], res, names[0])
-        fig.suptitle(f"{args.model} model: bifurcation diagram in {names[0]}")
+        fig.suptitle(f"{args.model} model: bifurcation diagram in {symbol(names[0])}")
     else:
         fig, axes = plt.subplots(1, 2 if lyap else 1, figsize=(16 if lyap else 8, 6),
                                  squeeze=False)

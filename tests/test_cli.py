@@ -399,3 +399,32 @@ def test_ctrl_c_keeps_finished_chunks_and_prints_the_resume_command(cli_error, m
     with np.load(out / "sweep.npz") as a, np.load(tmp_path / "fresh" / "sweep.npz") as b:
         np.testing.assert_array_equal(a["ys"], b["ys"])
         np.testing.assert_allclose(a["param_nu"], [1.3, 1.4, 1.5, 1.6], rtol=1e-15)
+
+
+def test_lyapunov_command_is_the_public_calls(cli, tmp_path, capsys):
+    # The command's numbers are those of gearjax.lyapunov_spectrum and gearjax.classify with the
+    # same options (here --atol apart from --rtol), and its file carries the provenance.
+    import gearjax as gj
+
+    assert cli(["lyapunov", "--set", "zeta=0.2", "--transient", "20", "--periods", "20",
+                "--record", "8", "--rtol", "1e-10", "--atol", "1e-11",
+                "--out", str(tmp_path)]) == 0
+    info = json.loads((tmp_path / "lyapunov.json").read_text())
+    model = gj.SatoModel(zeta=0.2, nu=1.5, B=3.5, B0=1.0, eta=7.0)
+    opts = gj.IntegrationOptions(rtol=1e-10, atol=1e-11)
+    ref = gj.lyapunov_spectrum(model, np.zeros(2), 20, 20, options=opts)
+    assert info["exponents"] == np.asarray(ref.exponents).tolist()
+    assert info["spread"] == np.asarray(ref.spread).tolist()
+    assert abs(info["sum"] + 0.4) < 1e-6  # trace identity: sum = -2 zeta
+    sec = gj.poincare(model, np.zeros(2), 20, 8, options=opts)
+    cls = gj.classify(np.asarray(sec.ys)[None], np.asarray(ref.exponents)[None],
+                      np.asarray(ref.spread)[None], max_period=4)
+    assert info["regime"] == gj.Regime(int(cls.code[0])).name
+    assert info["period"] == int(cls.period[0])
+    prov = info["provenance"]
+    assert prov["model"]["zeta"] == 0.2 and prov["model"]["eta"] == 7.0
+    assert (prov["options"]["rtol"], prov["options"]["atol"]) == (1e-10, 1e-11)
+    assert prov["argv"][1] == "lyapunov" and prov["command"] == "lyapunov"
+    # Printed too, without the provenance.
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == {k: v for k, v in info.items() if k != "provenance"}
