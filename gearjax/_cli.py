@@ -422,6 +422,9 @@ def _cmd_sweep(args):
                           + ", ".join(f"{k} ({n} values)" for k, n in lengths.items())
                           + "; allowed: ranges of equal length (paired member by member), or "
                           "two ranges with --grid (their outer product)")
+    if args.classify and args.record < 2:
+        raise _UsageError(f"--record {args.record} is out of range with --classify; allowed: "
+                          "an integer >= 2 (a period needs two points)")
     if args.no_checkpoint and args.checkpoint:
         raise _UsageError(f"--no-checkpoint with --checkpoint {args.checkpoint!r}; allowed: "
                           "one of them")

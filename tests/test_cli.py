@@ -273,6 +273,7 @@ SMALL = ["--transient", "1", "--record", "2"]
      ["--no-checkpoint", "--checkpoint"]),
     (["fit", "{tmp}/binary.csv", "--params", ","], ["--params ','"]),
     (["paper", "--record", "0"], ["--record '0'", ">= 1"]),
+    (["sweep", "--param", "nu=1,2", "--record", "1", "--classify"], ["--record 1", "--classify"]),
     (["continue", "--param", "nu", "--bounds", "1,2", "--step", "-0.1"], ["--step '-0.1'"]),
 ])
 def test_user_errors_are_one_line_and_exit_2(cli_error, tmp_path, argv, needles):
