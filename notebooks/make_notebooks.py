@@ -1,17 +1,28 @@
-"""Write the notebooks of this folder from the cell lists below (keeps them reviewable as code).
+"""Write the notebooks of this folder from the cell lists below (keeps them reviewable as code),
+and execute them with nbclient (the standard Jupyter executor) to store their outputs.
 
-    python notebooks/make_notebooks.py
+    python notebooks/make_notebooks.py --execute   # write, run at full size, store outputs
+    python notebooks/make_notebooks.py             # write the sources only (outputs cleared)
+    python notebooks/make_notebooks.py --execute sweeps_and_regime_maps.ipynb   # one notebook
 
-Every notebook reads `GEARJAX_SMALL=1` (set by the test suite) to run at a small size.
+The stored notebooks carry their outputs (figures as PNG), so they read as executed where the
+repository is browsed and on the documentation site (mkdocs-jupyter renders them, it does not
+re-execute them). Every notebook reads `GEARJAX_SMALL=1` (set by tests/test_notebooks.py, which
+executes each one small with nbclient) to run at a small size.
 """
 
+import argparse
 import json
 import os
+import sys
+import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 SETUP = """import os
 SMALL = os.environ.get("GEARJAX_SMALL") == "1"   # the test suite runs every notebook small
+import matplotlib
+matplotlib.rcParams["figure.dpi"] = 72   # stored PNG figures stay small
 import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np, diffrax, matplotlib.pyplot as plt
@@ -223,22 +234,64 @@ assert report["params"] == result.params"""),
 }
 
 
-def cell(kind, src):
+def cell(kind, src, index):
     lines = src.splitlines(keepends=True)
+    # Cell ids (nbformat 4.5) fixed by position, so that a rewrite changes only what changed.
     if kind == "md":
-        return {"cell_type": "markdown", "metadata": {}, "source": lines}
-    return {"cell_type": "code", "metadata": {}, "execution_count": None, "outputs": [],
-            "source": lines}
+        return {"cell_type": "markdown", "id": f"cell-{index}", "metadata": {}, "source": lines}
+    return {"cell_type": "code", "execution_count": None, "id": f"cell-{index}", "metadata": {},
+            "outputs": [], "source": lines}
 
 
-def main():
-    for name, cells in NOTEBOOKS.items():
-        nb = {"cells": [cell(k, s) for k, s in cells], "metadata": {
-            "kernelspec": {"display_name": "Python 3", "language": "python", "name": "python3"},
-            "language_info": {"name": "python"}}, "nbformat": 4, "nbformat_minor": 5}
-        with open(os.path.join(HERE, name), "w") as f:
-            json.dump(nb, f, indent=1)
-            f.write("\n")
+def notebook(name):
+    """The notebook `name` as a dict (nbformat 4.5), its sources from NOTEBOOKS, no outputs."""
+    return {"cells": [cell(k, s, i) for i, (k, s) in enumerate(NOTEBOOKS[name])], "metadata": {
+        "kernelspec": {"display_name": "Python 3", "language": "python", "name": "python3"},
+        "language_info": {"name": "python"}}, "nbformat": 4, "nbformat_minor": 5}
+
+
+def execute(nb, cwd, timeout=None):
+    """Run every cell of `nb` (a dict) in a fresh python3 kernel with nbclient, started in
+    `cwd`; returns the executed notebook (a dict), raising `nbclient.exceptions.CellExecutionError`
+    on the first cell that fails. The kernel inherits this process's environment
+    (`GEARJAX_SMALL=1` for the small run)."""
+    import nbclient
+    import nbformat
+
+    node = nbformat.reads(json.dumps(nb), as_version=4)   # sources as strings
+    client = nbclient.NotebookClient(node, timeout=timeout, kernel_name="python3",
+                                     resources={"metadata": {"path": cwd}})
+    client.execute()
+    return json.loads(nbformat.writes(node))
+
+
+def write(nb, path):
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump(nb, f, indent=1, ensure_ascii=False)
+        f.write("\n")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", metavar="NOTEBOOK",
+                        help=f"notebooks to write (default: all): {', '.join(NOTEBOOKS)}")
+    parser.add_argument("--execute", action="store_true",
+                        help="execute each notebook (full size) and store its outputs")
+    args = parser.parse_args(argv)
+    unknown = [n for n in args.names if n not in NOTEBOOKS]
+    if unknown:
+        parser.error(f"unknown notebook {unknown[0]!r}; allowed: {', '.join(NOTEBOOKS)}")
+    if args.execute and os.environ.get("GEARJAX_SMALL") == "1":
+        parser.error("--execute stores full-size outputs: unset GEARJAX_SMALL")
+    for name in args.names or NOTEBOOKS:
+        nb = notebook(name)
+        if args.execute:
+            start = time.perf_counter()
+            nb = execute(nb, HERE)
+            for c in nb["cells"]:   # no per-run timings in the stored file
+                c.get("metadata", {}).pop("execution", None)
+            print(f"{name}: executed in {time.perf_counter() - start:.0f} s", file=sys.stderr)
+        write(nb, os.path.join(HERE, name))
 
 
 if __name__ == "__main__":
