@@ -109,11 +109,11 @@ def _run(code, tmp_path, timeout):
 def test_the_quick_start_runs(tmp_path):
     # The first Python block alone, small: the first figure is written.
     _run(shrink(python_blocks()[0]), tmp_path, timeout=600)
-    assert (tmp_path / "bifurcation.png").stat().st_size > 10_000
+    assert (tmp_path / "poincare_fig1.png").stat().st_size > 10_000
 
 
 @pytest.mark.slow
 def test_the_whole_readme_runs(tmp_path):
     _run(shrink("\n".join(python_blocks())), tmp_path, timeout=1800)
-    for written in ("bifurcation.png", "te.csv", "sweep_ckpt"):
+    for written in ("poincare_fig1.png", "te.csv", "sweep_ckpt"):
         assert (tmp_path / written).exists(), written
