@@ -187,4 +187,4 @@ def test_the_site_builds_strictly(tmp_path):
     with open(site / "notebooks" / "sweeps_and_regime_maps" / "index.html",
               encoding="utf-8") as f:
         notebook = f.read()
-    assert '<img src="data:image/png;base64' in notebook, "the notebook shows no stored figure"
+    assert re.search(r'<img [^>]*src="data:image/png;base64', notebook), "no stored figure"
