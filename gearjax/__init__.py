@@ -58,7 +58,12 @@ from ._shooting import (
     floquet_multipliers as floquet_multipliers,
     PeriodicOrbit as PeriodicOrbit,
 )
-from ._sweep import grid as grid, sweep as sweep, SweepResult as SweepResult
+from ._sweep import (
+    grid as grid,
+    load_sweep as load_sweep,
+    sweep as sweep,
+    SweepResult as SweepResult,
+)
 from ._paper import (
     MULLER_CASES as MULLER_CASES,
     paper_figures as paper_figures,

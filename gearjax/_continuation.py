@@ -43,6 +43,7 @@ from ._custom_types import Array, Float
 from ._integrate import check_count
 from ._models._base import AbstractGearModel
 from ._options import IntegrationOptions, merge_options
+from ._provenance import provenance
 from ._shooting import (
     ConvergenceError,
     PeriodicOrbit,
@@ -131,6 +132,9 @@ class Branch:
       `"closed"`).
     - `options`: the continuation options (reused by `switch_branch`), a dict; its
       `"integration"` entry is the `IntegrationOptions` of the branch.
+    - `provenance`: what made the branch (the model's fields, the integration options, the
+      continuation's settings, package versions, backend, date), a JSON-serialisable dict,
+      set by `continuation` and `switch_branch`.
     """
 
     param: str
@@ -152,6 +156,7 @@ class Branch:
     bounds: tuple
     termination: str
     options: dict
+    provenance: dict | None = None
 
     def __len__(self):
         return int(self.params.shape[0])
@@ -437,7 +442,7 @@ def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max
     return points, bifs, termination
 
 
-def _to_branch(ct, points, bifs, bounds, termination, options):
+def _to_branch(ct, points, bifs, bounds, termination, options, entry="continuation"):
     n = 2 * ct.m
     Z = np.stack([p.z for p in points])
     mu = np.stack([p.mu for p in points])
@@ -461,6 +466,10 @@ def _to_branch(ct, points, bifs, bounds, termination, options):
         bounds=tuple(bounds),
         termination=termination,
         options=options,
+        provenance=provenance(
+            ct.model, options["integration"], entry=entry, param=ct.param, periods=ct.periods,
+            segments=ct.m, bounds=bounds, termination=termination,
+            continuation={k: v for k, v in options.items() if k != "integration"}),
     )
 
 
@@ -695,5 +704,5 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
     points, bifs, termination = _run(ct, p0, bounds, opts["step"], opts["max_steps"],
                                      opts["min_step"], max_step, opts["locate"])
     opts["max_step"] = max_step
-    return _to_branch(ct, points, bifs, bounds, termination, opts)
+    return _to_branch(ct, points, bifs, bounds, termination, opts, "switch_branch")
 

@@ -63,6 +63,7 @@ from ._data import TransmissionErrorData
 from ._integrate import FlowState, _span_periods, advance, check_count, simulate
 from ._models._base import AbstractGearModel
 from ._options import IntegrationOptions, merge_options
+from ._provenance import provenance
 from ._status import Status
 
 __all__ = ["FitResult", "SyntheticTransmissionError", "fit", "synthetic_transmission_error",
@@ -505,6 +506,9 @@ class FitResult(eqx.Module):
     - `converged`: whether the optimiser met its tolerance within `max_steps` and every solve
       succeeded.
     - `n_steps`, `optimizer`, `wall_time`: work done.
+    - `provenance`: what made the fit (set by `fit`: the starting model's fields, the
+      integration options, the fit's settings, package versions, backend, date), a
+      JSON-serialisable dict (static).
     """
 
     model: AbstractGearModel
@@ -526,6 +530,7 @@ class FitResult(eqx.Module):
     n_steps: int
     optimizer: str = eqx.field(static=True)
     wall_time: float
+    provenance: dict | None = eqx.field(default=None, static=True)
 
     def summary(self) -> str:
         """A compact text table: each fitted parameter with its standard error, then the fit's
@@ -720,8 +725,17 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
     else:
         u, history, converged = _run_optax(optimizer, u0, problem, int(max_steps), tol,
                                            learning_rate, report)
-    return _finish(problem, u, history, converged, optimizer, ts, te, w, layout, p_eff,
-                   time.perf_counter() - start)
+    result = _finish(problem, u, history, converged, optimizer, ts, te, w, layout, p_eff,
+                     time.perf_counter() - start)
+    observed = observation if isinstance(observation, str) else getattr(
+        observation, "__qualname__", repr(observation))
+    return dataclasses.replace(result, provenance=provenance(
+        model, problem.options, entry="fit", params=list(problem.names), y0=y0,
+        y0_guess=y0_guess, segments=segments, continuity_weight=continuity_weight,
+        sigma=sigma if sigma is None or np.ndim(sigma) == 0 else "per sample",
+        bounds=bounds, observation=observed, optimizer=optimizer, max_steps=max_steps,
+        tol=tol, learning_rate=learning_rate, n_samples=int(ts.size),
+        t_range=[float(ts[0]), float(ts[-1])]))
 
 
 def _covariance(jac, sigma2, dtheta):

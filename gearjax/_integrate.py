@@ -38,6 +38,7 @@ Float64 is needed for the default tolerances (1e-9): call
 `jax.config.update("jax_enable_x64", True)` first.
 """
 
+import dataclasses
 import warnings
 
 import diffrax
@@ -53,6 +54,7 @@ from ._models._base import AbstractGearModel
 from ._options import IntegrationOptions, _Config, merge_options
 from ._options import check_count as check_count  # re-exported: _sweep, _classify, _engine
 from ._options import check_tolerance as check_tolerance
+from ._provenance import provenance
 from ._status import Status, raise_if_failed
 
 
@@ -558,12 +560,19 @@ def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0,
 
 
 class PoincareSection(eqx.Module):
-    r"""Stroboscopic samples $y(t_0 + (n_{transient} + i)\,pT)$, $i = 0..n_{record}-1$."""
+    r"""Stroboscopic samples $y(t_0 + (n_{transient} + i)\,pT)$, $i = 0..n_{record}-1$.
+
+    `provenance`: what made the section (`gearjax.poincare` sets it: the model's fields, the
+    integration options, the call's settings, package versions, backend, date; see
+    `gearjax._provenance`), a JSON-serialisable dict; None for sections built inside `jit`. A
+    static field: it rides through `jit` and `vmap` unchanged.
+    """
 
     ts: Float[Array, " record"]
     ys: Float[Array, "record 2"]
     status: Int[Array, ""]
     stats: FlowStats
+    provenance: dict | None = eqx.field(default=None, static=True)
 
     @property
     def ok(self):
@@ -650,7 +659,9 @@ def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, e
                                opts, engine or "lanes")
         if throw:
             raise_if_failed(sec.status, "poincare")
-        return sec
+        return dataclasses.replace(sec, provenance=provenance(
+            model, opts, entry="poincare", n_transient=n_transient, n_record=n_record,
+            every=every, t0=t0, engine=engine or "lanes", batch=int(np.shape(y0)[0])))
     if engine == "lanes":
         raise ValueError("engine = 'lanes' needs a batch of initial states y0 (batch, 2); one "
                          "state runs on the diffrax path")
@@ -661,4 +672,6 @@ def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, e
                         int(every), jnp.asarray(t0, y0.dtype))
     if throw and _is_concrete(sec.status):
         raise_if_failed(sec.status, "poincare")
-    return sec
+    return dataclasses.replace(sec, provenance=provenance(
+        model, opts, entry="poincare", n_transient=n_transient, n_record=n_record, every=every,
+        t0=t0, engine="diffrax", y0=y0))

@@ -34,6 +34,8 @@ which treats the blocks as independent; it is NaN with fewer than two blocks.
 See `docs/lyapunov.md` for the maths and a worked example.
 """
 
+import dataclasses
+
 import diffrax
 import equinox as eqx
 import jax
@@ -54,6 +56,7 @@ from ._integrate import (
 )
 from ._models._base import AbstractGearModel
 from ._options import IntegrationOptions, merge_options
+from ._provenance import provenance
 from ._status import Status, raise_if_failed
 
 
@@ -69,6 +72,9 @@ class LyapunovResult(eqx.Module):
       order as `exponents`; the last row equals `exponents`.
     - `status`: `gearjax.Status` code (0 on success); on failure every value is NaN.
     - `sum`: $\sum_i \lambda_i$ (for a gear model $-2\zeta$ up to the integration error).
+    - `provenance`: what made the result (set by `lyapunov_spectrum`: the model's fields or
+      the vector field's name, the integration options, the call's settings, package
+      versions, backend, date), a JSON-serialisable dict; None inside `jit`. A static field.
     """
 
     exponents: Float[Array, " n"]
@@ -76,6 +82,7 @@ class LyapunovResult(eqx.Module):
     running: Float[Array, "periods n"]
     status: Int[Array, ""]
     sum: Float[Array, ""]
+    provenance: dict | None = eqx.field(default=None, static=True)
 
     @property
     def ok(self):
@@ -375,4 +382,9 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
         )
     if throw and _is_concrete(result.status):
         raise_if_failed(result.status, "lyapunov_spectrum")
-    return result
+    gear = isinstance(system, AbstractGearModel)
+    return dataclasses.replace(result, provenance=provenance(
+        system if gear else None, opts, entry="lyapunov_spectrum",
+        system=type(system).__name__ if gear else getattr(system, "__qualname__", repr(system)),
+        n_transient=n_transient, n_periods=n_periods, n_blocks=n_blocks, t0=t0, y0=y0,
+        period=period))

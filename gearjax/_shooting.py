@@ -37,6 +37,7 @@ error cannot be reached; see the field notes): the default is `newton_tol = 1e-8
 default `rtol = atol = 1e-9` of `IntegrationOptions`.
 """
 
+import dataclasses
 import warnings
 
 import equinox as eqx
@@ -49,6 +50,7 @@ from ._custom_types import Array, Bool, Float, Int
 from ._integrate import FlowState, advance, check_count
 from ._models._base import AbstractGearModel
 from ._options import IntegrationOptions, merge_options
+from ._provenance import provenance
 from ._status import Status, raise_if_failed
 
 __all__ = ["ConvergenceError", "PeriodicOrbit", "find_periodic_orbit", "floquet_multipliers"]
@@ -200,6 +202,9 @@ class PeriodicOrbit(eqx.Module):
     - `status`: integration status (`gearjax.Status`) of the last flow evaluation.
     - `periods`: $p$, the orbit's period in mesh periods (static).
     - `segments`: $m$, the number of shooting segments (static).
+    - `provenance`: what made the orbit (set by `find_periodic_orbit`: the model's fields, the
+      integration options, the call's settings, package versions, backend, date), a
+      JSON-serialisable dict; None inside `jit` (static).
     """
 
     model: AbstractGearModel
@@ -215,6 +220,7 @@ class PeriodicOrbit(eqx.Module):
     status: Int[Array, ""]
     periods: int = eqx.field(static=True)
     segments: int = eqx.field(static=True)
+    provenance: dict | None = eqx.field(default=None, static=True)
 
     @property
     def period(self):
@@ -454,5 +460,7 @@ def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
                 "guess (e.g. a Poincare point of a simulation), more segments for an unstable "
                 "orbit, or a looser newton_tol. Use throw=False to get the unconverged result."
             )
-    return orbit
+    return dataclasses.replace(orbit, provenance=provenance(
+        model, opts, entry="find_periodic_orbit", y0_guess=guess, periods=periods,
+        segments=segments, newton_tol=newton_tol, max_iter=max_iter))
 

@@ -21,9 +21,10 @@ Design (measured in `benchmarks/bench_sweep.py`):
 import dataclasses
 import functools
 import hashlib
+import io
 import json
 import os
-import tempfile
+import uuid
 import warnings
 
 import equinox as eqx
@@ -41,30 +42,75 @@ from ._integrate import _check_state, check_count, poincare_points
 from ._lyapunov import _finish, _gear_tangent_stage, _gear_transient
 from ._models._base import AbstractGearModel
 from ._options import merge_options
+from ._provenance import model_fields, provenance, versions
 from ._status import Status
 
 
-def grid(**axes) -> dict[str, np.ndarray]:
-    """Outer product of parameter axes, flattened, for 2-D (or n-D) maps.
+class Grid(dict):
+    """The parameters of a `grid` sweep: a read-only dict name -> the flattened outer product
+    of the axes (first name slowest), which also knows its axes, so that `sweep` keeps the
+    grid's shape (`SweepResult.axes`, `SweepResult.to_xarray`).
+
+    - `axes`: dict name -> the 1-D axis values, in order.
+    - `shape`: the grid's shape, one length per axis.
+
+    Read-only (items and arrays): `dict(grid)` gives a plain dict (a list sweep of the same
+    members).
+    """
+
+    def __init__(self, axes: dict):
+        axes = {name: np.asarray(v, dtype=float).reshape(-1) for name, v in axes.items()}
+        mesh = np.meshgrid(*axes.values(), indexing="ij")
+        flat = {name: m.reshape(-1) for name, m in zip(axes, mesh)}
+        for arr in (*axes.values(), *flat.values()):
+            arr.flags.writeable = False
+        dict.__init__(self, flat)
+        self._axes = axes
+
+    @property
+    def axes(self) -> dict:
+        """name -> 1-D axis values (read-only arrays)."""
+        return dict(self._axes)
+
+    @property
+    def shape(self) -> tuple:
+        """The grid's shape: `tuple(len(axis) for axis in axes.values())`."""
+        return tuple(a.size for a in self._axes.values())
+
+    def _read_only(self, *args, **kwargs):
+        raise TypeError("a gearjax grid is read-only; build another with gearjax.grid(...), "
+                        "or use dict(grid) for a plain dict of the same members")
+
+    __setitem__ = __delitem__ = __ior__ = _read_only
+    update = pop = popitem = setdefault = clear = _read_only
+
+    def __reduce__(self):
+        return (Grid, (self._axes,))
+
+
+def grid(**axes) -> Grid:
+    """Outer product of parameter axes for 2-D (or n-D) maps.
 
     `grid(nu=np.linspace(1, 2, 200), B=np.linspace(0, 4, 200))` gives a dict of two arrays of
-    40 000 values each, the first name varying slowest (`indexing="ij"`).
+    40 000 values each, the first name varying slowest (`indexing="ij"`). The dict is a
+    read-only `Grid` that carries its axes (`.axes`, `.shape`): a sweep over it keeps the
+    grid's shape, so that `SweepResult.to_xarray()` has the swept parameters themselves as
+    dimensions.
     """
     if not axes:
         raise ValueError("grid needs at least one axis, e.g. grid(nu=..., B=...)")
-    arrays = [np.asarray(v, dtype=float).reshape(-1) for v in axes.values()]
-    for name, arr in zip(axes, arrays):
-        if arr.size == 0:
+    for name, v in axes.items():
+        if np.asarray(v).size == 0:
             raise ValueError(f"grid axis {name!r} is empty")
-    mesh = np.meshgrid(*arrays, indexing="ij")
-    return {name: m.reshape(-1) for name, m in zip(axes, mesh)}
+    return Grid(axes)
 
 
 @dataclasses.dataclass
 class SweepResult:
     """Result of `sweep`: host (numpy) arrays, one row per member.
 
-    - `params`: dict name -> `(batch,)` swept values.
+    - `params`: dict name -> `(batch,)` swept values (`(batch, *shape)` for a non-scalar
+      field).
     - `ts`: `(batch, n_record)` section times; `ys`: `(batch, n_record, 2)` Poincaré points
       (NaN for failed members).
     - `status`: `(batch,)` `gearjax.Status` codes; `ok` is `status == 0`.
@@ -74,6 +120,14 @@ class SweepResult:
       block standard error, with `lyapunov=True` (else None); NaN for failed members.
     - `regime`, `period`: `(batch,)` `gearjax.Regime` codes and periods (0 unless periodic),
       with `classify=True` (else None).
+    - `axes`: for a sweep over a `gearjax.grid`, dict name -> the 1-D axis values (the members
+      are the grid's points in C order, first axis slowest); None for a list sweep.
+    - `provenance`: what made the result (the base model's fields, the integration options,
+      the sweep's settings, package versions, backend, date; `gearjax._provenance`), a
+      JSON-serialisable dict.
+
+    `to_xarray()` labels the arrays (the grid's axes as dimensions), `save(path)` writes them
+    to netCDF and `gearjax.load_sweep(path)` reads them back.
     """
 
     params: dict
@@ -87,8 +141,14 @@ class SweepResult:
     spread: np.ndarray | None = None
     regime: np.ndarray | None = None
     period: np.ndarray | None = None
+    axes: dict | None = None
+    provenance: dict | None = None
 
     _OPTIONAL = ("exponents", "spread", "regime", "period")
+
+    def __post_init__(self):
+        if self.axes is None and isinstance(self.params, Grid):
+            self.axes = self.params.axes
 
     @property
     def ok(self) -> np.ndarray:
@@ -103,39 +163,179 @@ class SweepResult:
     def __len__(self):
         return self.status.shape[0]
 
+    def to_xarray(self):
+        """The result as a labelled `xarray.Dataset`.
+
+        **Dimensions:** for a `grid` sweep the swept parameters themselves (shape kept, their
+        axis values as coordinates); for a list sweep `member` (coordinate 0..batch-1), with
+        each swept parameter a coordinate along it (a non-scalar field such as
+        `pitch_errors`, `(batch, z)`, adds a dimension `pitch_errors_dim0`); then `record`
+        (the recorded sections), `state` (coordinate `["x", "v"]`) and, with exponents,
+        `exponent` (coordinate `[1, 2]`: $\lambda_1$, $\lambda_2$).
+
+        **Data variables:** `points` (the Poincaré points, `ys`), `ts`, `status`,
+        `num_steps`, `num_events`, and `exponents`, `spread`, `regime`, `period` where
+        computed.
+
+        **Attributes** (JSON text, as netCDF stores them): `provenance`, `settings` (`info`),
+        `params` (the swept names in order), `grid` (the grid's axis names, or `null`).
+
+        **Returns:** an `xarray.Dataset`.
+        """
+        import xarray as xr
+
+        n = len(self)
+        if self.axes is not None:
+            dims = tuple(self.axes)
+            shape = tuple(np.size(a) for a in self.axes.values())
+            coords = {k: (k, np.asarray(v)) for k, v in self.axes.items()}
+        else:
+            dims, shape = ("member",), (n,)
+            coords = {"member": np.arange(n)}
+            for k, v in self.params.items():
+                v = np.asarray(v)
+                coords[k] = (dims + tuple(f"{k}_dim{i}" for i in range(v.ndim - 1)), v)
+
+        def var(a, *extra):
+            a = np.asarray(a)
+            return dims + extra, a.reshape(shape + a.shape[1:])
+
+        data = dict(points=var(self.ys, "record", "state"), ts=var(self.ts, "record"),
+                    status=var(self.status), num_steps=var(self.num_steps),
+                    num_events=var(self.num_events))
+        coords["state"] = ["x", "v"]
+        for k in self._OPTIONAL:
+            value = getattr(self, k)
+            if value is not None:
+                data[k] = var(value, "exponent") if k in ("exponents", "spread") else var(value)
+        if self.exponents is not None:
+            coords["exponent"] = np.arange(1, np.shape(self.exponents)[1] + 1)
+        attrs = dict(title="gearjax sweep", provenance=json.dumps(self.provenance),
+                     settings=json.dumps(self.info), params=json.dumps(list(self.params)),
+                     grid=json.dumps(None if self.axes is None else list(self.axes)))
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
     def save(self, path):
-        """Write the result to one `.npz` file (atomically)."""
-        arrays = {f"param_{k}": v for k, v in self.params.items()}
-        arrays.update(ts=self.ts, ys=self.ys, status=self.status, num_steps=self.num_steps,
-                      num_events=self.num_events, info=np.asarray(json.dumps(self.info)))
-        arrays.update({k: getattr(self, k) for k in self._OPTIONAL
-                       if getattr(self, k) is not None})
-        _atomic_savez(path, **arrays)
+        """Write the result to `path` atomically, with the permissions the umask gives.
 
-    @classmethod
-    def load(cls, path):
-        """Read a result written by `save`."""
+        A netCDF-4 file (`to_xarray()`, written with h5netcdf; use a `.nc` name), read back
+        equal, field for field, by `gearjax.load_sweep`. A path ending in `.npz` instead
+        gets a flat numpy archive of the same arrays (`param_<name>`, `ts`, `ys`, ...,
+        `info` and `provenance` as JSON text) for readers without xarray; `load_sweep` reads
+        it too.
+        """
+        path = os.fspath(path)
+        if path.endswith(".npz"):
+            arrays = {f"param_{k}": np.asarray(v) for k, v in self.params.items()}
+            arrays.update(ts=self.ts, ys=self.ys, status=self.status, num_steps=self.num_steps,
+                          num_events=self.num_events, info=np.asarray(json.dumps(self.info)),
+                          provenance=np.asarray(json.dumps(self.provenance)),
+                          names=np.asarray(json.dumps(list(self.params))),
+                          grid=np.asarray(json.dumps(None if self.axes is None
+                                                     else list(self.axes))))
+            arrays.update({f"axis_{k}": np.asarray(v) for k, v in (self.axes or {}).items()})
+            arrays.update({k: getattr(self, k) for k in self._OPTIONAL
+                           if getattr(self, k) is not None})
+            _atomic_savez(path, **arrays)
+            return
+        ds = self.to_xarray()
+        # No fill values: every value (NaN of failed members included) is stored as it is.
+        encoding = {k: {"_FillValue": None} for k in ds.variables
+                    if ds[k].dtype.kind in "fiu"}
+        _atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf",
+                                                     encoding=encoding))
+
+
+def load_sweep(path) -> SweepResult:
+    """Read a `SweepResult` written by `SweepResult.save` (netCDF, or the `.npz` archive).
+
+    **Arguments:**
+
+    - `path`: the file.
+
+    **Returns:** the `SweepResult`, equal field for field to the one saved (arrays bit-equal,
+    `params`, `axes`, `info`, `provenance`).
+    """
+    path = os.fspath(path)
+    with open(path, "rb") as f:
+        magic = f.read(8)
+    if magic.startswith(b"PK"):  # a zip archive: the .npz of `save`
         with np.load(path) as z:
-            params = {k[6:]: z[k] for k in z.files if k.startswith("param_")}
-            optional = {k: z[k] for k in cls._OPTIONAL if k in z.files}
-            return cls(params, z["ts"], z["ys"], z["status"], z["num_steps"], z["num_events"],
-                       json.loads(str(z["info"])), **optional)
+            names = json.loads(str(z["names"]))
+            grid_names = json.loads(str(z["grid"]))
+            return SweepResult(
+                {k: z[f"param_{k}"] for k in names}, z["ts"], z["ys"], z["status"],
+                z["num_steps"], z["num_events"], json.loads(str(z["info"])),
+                **{k: z[k] for k in SweepResult._OPTIONAL if k in z.files},
+                axes=None if grid_names is None else {k: z[f"axis_{k}"] for k in grid_names},
+                provenance=json.loads(str(z["provenance"])))
+    if not magic.startswith(b"\x89HDF"):
+        raise ValueError(f"{path!r} is neither a netCDF-4 nor an .npz file written by "
+                         "SweepResult.save")
+    import xarray as xr
+
+    with xr.open_dataset(path, engine="h5netcdf", mask_and_scale=False,
+                         decode_times=False) as ds:
+        ds = ds.load()
+    names = json.loads(ds.attrs["params"])
+    grid_names = json.loads(ds.attrs["grid"])
+    if grid_names is None:
+        axes = None
+        params = {k: ds[k].values for k in names}
+        n = ds.sizes["member"]
+    else:
+        axes = {k: ds[k].values for k in grid_names}
+        mesh = np.meshgrid(*axes.values(), indexing="ij")
+        params = {k: m.reshape(-1) for k, m in zip(grid_names, mesh)}
+        n = int(np.prod([a.size for a in axes.values()]))
+
+    m = 1 if grid_names is None else len(grid_names)  # the member dimensions
+
+    def flat(k):
+        a = ds[k].values
+        return a.reshape((n,) + a.shape[m:])
+
+    return SweepResult(
+        params, flat("ts"), flat("points"), flat("status"), flat("num_steps"),
+        flat("num_events"), json.loads(ds.attrs["settings"]),
+        **{k: flat(k) for k in SweepResult._OPTIONAL if k in ds.data_vars},
+        axes=axes, provenance=json.loads(ds.attrs["provenance"]))
 
 
-def _atomic_savez(path, **arrays):
+def _atomic_write(path, write):
+    """Write `path` atomically: `write(tmp)` creates a temporary file beside it (named so
+    that the permissions follow the umask, as `open` gives them), which is flushed to disk and
+    renamed onto `path`."""
+    path = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
+    tmp = os.path.join(directory, f".{os.path.basename(path)}.{uuid.uuid4().hex}.tmp")
     try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
+        write(tmp)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
+
+
+def _write_bytes(path, data):
+    with open(path, "xb") as f:  # mode 0o666 & ~umask
+        f.write(data)
+
+
+def _atomic_savez(path, **arrays) -> str:
+    """`np.savez` to `path` atomically (`_atomic_write`); returns the sha256 of the file."""
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    data = buf.getvalue()
+    _atomic_write(path, lambda tmp: _write_bytes(tmp, data))
+    return hashlib.sha256(data).hexdigest()
 
 
 def _swept_model(model, names, values):
@@ -164,8 +364,12 @@ def _check_params(model, params):
         arr = arr.astype(current.dtype)
         if current.ndim == 0:
             if arr.ndim > 1:
-                raise ValueError(f"params[{name!r}] has shape {arr.shape}; allowed: a 1-D array "
-                                 "(one value per member) for a scalar field")
+                raise ValueError(
+                    f"params[{name!r}] has shape {arr.shape}; allowed: a 1-D array (one value "
+                    f"per member) for the scalar field {name!r}, which is never flattened "
+                    "silently: for a map over several parameters use gearjax.grid(nu=..., "
+                    "B=...) (the result keeps the grid's shape), for a flat list of members "
+                    "pass the values .reshape(-1)")
             arr = arr.reshape(-1)
         elif arr.shape[1:] != current.shape:
             # A non-scalar field (e.g. a Müller model's pitch_errors, shape (z,)): one value of
@@ -191,17 +395,131 @@ def _check_params(model, params):
     return names, values, n
 
 
-def _fingerprint(model, names, values, y0, settings):
-    h = hashlib.sha256()
-    for leaf in jax.tree_util.tree_leaves(model):
-        h.update(np.asarray(leaf).tobytes())
-    h.update(repr(jax.tree_util.tree_structure(model)).encode())
-    for name, v in zip(names, values):
-        h.update(name.encode())
-        h.update(np.ascontiguousarray(v).tobytes())
-    h.update(np.ascontiguousarray(y0).tobytes())
-    h.update(json.dumps(settings, sort_keys=True).encode())
-    return h.hexdigest()
+# ---------------------------------------------------------------------------------------------
+# Checkpoints
+#
+# `<checkpoint>/manifest.json` holds the sweep's key (everything that changes its results, in a
+# comparable JSON form: `_checkpoint_key`) and the sha256 of every finished chunk file. A chunk
+# file is read only if the manifest lists it with the hash of its bytes; the manifest is
+# updated after each chunk file is in place, so an interruption between the two recomputes
+# that chunk.
+
+_MANIFEST_FORMAT = "gearjax-sweep-checkpoint/2"
+
+
+def _digest(a) -> dict:
+    """A comparable summary of an array: shape, dtype, sha256 of the bytes, and its range (for
+    the messages)."""
+    a = np.ascontiguousarray(a)
+    return dict(shape=list(a.shape), dtype=str(a.dtype),
+                sha256=hashlib.sha256(a.tobytes()).hexdigest(),
+                min=float(np.min(a)), max=float(np.max(a)))
+
+
+def _checkpoint_key(model, names, values, y0, dtype, settings) -> dict:
+    """What fixes a sweep's results, by section: the model's fields (the swept ones are
+    replaced by the swept values, so their base values do not count), the swept values and
+    the initial states (digests), the settings, and the environment (float type, backend
+    platform, package versions). JSON values, compared after a JSON round trip."""
+    fields = model_fields(model)
+    env = {"dtype": str(jnp.dtype(dtype)), "platform": jax.default_backend()}
+    env.update({f"{k} version": v for k, v in versions().items()
+                if k in ("gearjax", "jax", "jaxlib", "diffrax", "equinox")})
+    key = {
+        "model": {k: v for k, v in fields.items() if k not in names},
+        "params": {name: _digest(v) for name, v in zip(names, values)},
+        "y0": {"y0": _digest(y0)},
+        "settings": settings,
+        "environment": env,
+    }
+    return json.loads(json.dumps(key))
+
+
+def _describe(value) -> str:
+    if isinstance(value, dict) and "sha256" in value:
+        shape = "x".join(map(str, value["shape"])) or "scalar"
+        return f"{shape} {value['dtype']} values in [{value['min']:.6g}, {value['max']:.6g}]"
+    return json.dumps(value)
+
+
+def _key_differences(old: dict, new: dict) -> list[str]:
+    """The settings that differ between two checkpoint keys, each with both values."""
+    labels = dict(model="model field", params="swept values of", y0="initial state",
+                  settings="setting", environment="")
+    out = []
+    for section in labels:
+        a, b = old.get(section, {}), new.get(section, {})
+        for k in sorted(set(a) | set(b), key=lambda k: (k not in b, k)):
+            if a.get(k, "<absent>") != b.get(k, "<absent>"):
+                va, vb = (_describe(x.get(k, "<absent>")) for x in (a, b))
+                if va == vb:  # same shape and range, other values
+                    va, vb = va + " (other values)", vb
+                out.append(f"{(labels[section] + ' ' + k).strip()}: {va} in the checkpoint, "
+                           f"{vb} in this call")
+    return out
+
+
+def _read_manifest(checkpoint):
+    """The manifest of a checkpoint directory, or None if it has none."""
+    path = os.path.join(checkpoint, "manifest.json")
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as f:
+            manifest = json.load(f)
+    except (OSError, ValueError) as e:
+        raise ValueError(f"checkpoint = {os.fspath(checkpoint)!r}: its manifest.json cannot be "
+                         f"read ({e}); use a new directory, or delete this one") from e
+    if not isinstance(manifest, dict) or manifest.get("format") != _MANIFEST_FORMAT:
+        raise ValueError(
+            f"checkpoint = {os.fspath(checkpoint)!r} was written by an older gearjax (no chunk "
+            "hashes; its chunks cannot be checked); use a new directory, or delete this one")
+    return manifest
+
+
+def _open_checkpoint(checkpoint, key, prov):
+    """Check (or start) the manifest of `checkpoint` for the sweep `key`; returns it. Refuses,
+    naming each setting that differs, a directory holding another sweep."""
+    manifest = _read_manifest(checkpoint)
+    if manifest is not None:
+        diffs = _key_differences(manifest["key"], key)
+        if diffs:
+            raise ValueError(
+                f"checkpoint = {os.fspath(checkpoint)!r} holds a different sweep: "
+                + "; ".join(diffs) + ". Use a new directory, or delete this one to recompute")
+        return manifest
+    manifest = dict(format=_MANIFEST_FORMAT, key=key, chunks={}, provenance=prov)
+    if jax.process_index() == 0:
+        _write_manifest(checkpoint, manifest)
+    return manifest
+
+
+def _write_manifest(checkpoint, manifest):
+    data = json.dumps(manifest, indent=1).encode()
+    _atomic_write(os.path.join(checkpoint, "manifest.json"), lambda tmp: _write_bytes(tmp, data))
+
+
+def _record_chunk(checkpoint, manifest, name, digest):
+    """Add a finished chunk file (already in place) with its sha256 to the manifest."""
+    manifest["chunks"][name] = digest
+    _write_manifest(checkpoint, manifest)
+
+
+def _read_chunk(checkpoint, manifest, name):
+    """The arrays of a chunk file if the manifest lists it with the hash of its bytes, else
+    None (no file, no entry: not finished; a hash that differs: warned, recomputed)."""
+    path = os.path.join(checkpoint, name)
+    expected = manifest["chunks"].get(name)
+    if expected is None or not os.path.exists(path):
+        return None
+    with open(path, "rb") as f:
+        data = f.read()
+    if hashlib.sha256(data).hexdigest() != expected:
+        warnings.warn(f"sweep: checkpoint file {path} does not match the hash in its manifest "
+                      "(changed or damaged); recomputing that chunk", stacklevel=3)
+        return None
+    with np.load(io.BytesIO(data)) as z:
+        return {k: z[k] for k in z.files}
 
 
 def _global_array(host, sharding):
@@ -287,9 +605,11 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
 
     - `model`: the base model (any gearjax model, exact or smoothed); every field not in
       `params` keeps its value.
-    - `params`: dict of equal-length 1-D arrays naming numeric fields, e.g. `{"nu": nus}` or
-      `gearjax.grid(nu=..., B=...)`. A non-scalar field takes one value of its shape per
-      member: `{"pitch_errors": errors}` with `errors` of shape `(batch, z)`.
+    - `params`: dict of equal-length 1-D arrays naming numeric fields, e.g. `{"nu": nus}` (a
+      list sweep), or `gearjax.grid(nu=..., B=...)` (a grid sweep: the result keeps the grid's
+      axes, `SweepResult.axes`). A non-scalar field takes one value of its shape per
+      member: `{"pitch_errors": errors}` with `errors` of shape `(batch, z)`. A 2-D array for
+      a scalar field is refused (never flattened).
     - `y0`: initial state, `(2,)` for all members or `(batch, 2)`.
     - `n_transient`, `n_record`: section periods discarded, then recorded.
     - `options`: a `gearjax.IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
@@ -318,9 +638,17 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
       (default 100 000).
     - `max_segments`, `refine_events`, `vmap_size`: diffrax engine only, as in `simulate`;
       `vmap_size = k` runs `jax.lax.map(..., batch_size=k)` over each shard.
-    - `checkpoint`: a directory; each finished chunk is written there atomically, and a rerun
-      with the same arguments resumes from it (bit-identical results). A directory holding a
-      different sweep raises.
+    - `checkpoint`: a directory; each finished chunk is written there atomically and its
+      sha256 recorded in `manifest.json` with the sweep's key (the model's fields, digests of
+      the swept values and initial states, the settings that change results, float type,
+      backend platform and package versions); a rerun with the same arguments resumes from
+      it (bit-identical results). A chunk file is read only if the manifest lists it with
+      the hash of its bytes: without a manifest everything is recomputed (and overwritten), a
+      file whose hash differs is recomputed with a warning. A directory holding a different
+      sweep raises, naming each setting that differs with both values. On the lane engine
+      the device count does not count (a checkpoint written on two devices resumes on one)
+      and, with `chunk_size=None`, the checkpoint's own chunk size is reused. Files follow
+      the umask.
     - `progress`: show a tqdm progress bar.
     - `warn_failed`: warn, naming their count and parameter values, if members failed.
     - `lyapunov`: also compute each member's Lyapunov spectrum over the recorded window
@@ -343,6 +671,12 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
     Needs float64 for the default tolerances.
     """
     names, values, n = _check_params(model, params)
+    axes = None
+    if isinstance(params, Grid):  # keep the grid's shape; its axes in the model's dtype
+        shape = params.shape
+        axes = {name: v.reshape(shape)[tuple(slice(None) if j == k else 0
+                                             for j in range(len(shape)))].copy()
+                for k, (name, v) in enumerate(zip(names, values))}
     for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 1),
                           ("every", every, 1)):
         check_count(name, val, lo)
@@ -390,13 +724,16 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
                   lyapunov_periods=None if lyapunov_periods is None else int(lyapunov_periods))
     if engine == "lanes":
         max_steps = _lane_budget(opts, n_transient, n_record, every, vmap_size=vmap_size)
+        # The lane engine's results depend on neither the chunk size nor the device count:
+        # a checkpoint written with one resumes with another; the chunk size fixes the files'
+        # layout only, and by default a checkpoint's own is reused.
+        old = None if checkpoint is None else _read_manifest(checkpoint)
+        if chunk_size is None and old is not None:
+            chunk_size = old["key"]["settings"].get("chunk_size")
         if chunk_size is None:
             chunk_size = 16 * lanes * n_dev
         check_count("chunk_size", chunk_size)
         chunk_size = min(int(chunk_size), n)
-        # The lane engine's results depend on neither the chunk size nor the device count:
-        # a checkpoint written with one resumes with another (only the chunk size fixes the
-        # files' layout).
         settings = dict(common, solver=repr(solver), chunk_size=chunk_size,
                         max_steps=max_steps)
         local_devices = [d for d in devices if d.process_index == jax.process_index()]
@@ -437,28 +774,20 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
             return piece
 
     n_chunks = -(-n // chunk_size)
+    names_of = [f"chunk_{i:06d}.npz" for i in range(n_chunks)]
+    prov = provenance(model, opts, entry="sweep", settings=settings,
+                      grid=None if axes is None else list(axes),
+                      y0=y0[0] if np.all(y0 == y0[0]) else _digest(y0), classify=bool(classify),
+                      max_period=int(max_period), period_tol=float(period_tol))
     done = {}
     if checkpoint is not None:
         os.makedirs(checkpoint, exist_ok=True)
-        fp = _fingerprint(model, names, values, y0, settings)
-        manifest = os.path.join(checkpoint, "manifest.json")
-        if os.path.exists(manifest):
-            with open(manifest) as f:
-                old = json.load(f)
-            if old.get("fingerprint") != fp:
-                raise ValueError(
-                    f"checkpoint = {checkpoint!r} holds a different sweep (other parameters, "
-                    "model, or settings); use a new directory"
-                )
-        elif jax.process_index() == 0:
-            with open(manifest + ".tmp", "w") as f:
-                json.dump(dict(fingerprint=fp, settings=settings), f)
-            os.replace(manifest + ".tmp", manifest)
-        for i in range(n_chunks):
-            path = os.path.join(checkpoint, f"chunk_{i:06d}.npz")
-            if os.path.exists(path):
-                with np.load(path) as z:
-                    done[i] = {k: z[k] for k in z.files}
+        manifest = _open_checkpoint(
+            checkpoint, _checkpoint_key(model, names, values, y0, dtype, settings), prov)
+        for i, name in enumerate(names_of):
+            piece = _read_chunk(checkpoint, manifest, name)
+            if piece is not None:
+                done[i] = piece
 
     from tqdm.auto import tqdm
 
@@ -472,7 +801,8 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
             continue
         piece = run_chunk(np.arange(lo, hi))
         if checkpoint is not None and jax.process_index() == 0:
-            _atomic_savez(os.path.join(checkpoint, f"chunk_{i:06d}.npz"), **piece)
+            digest = _atomic_savez(os.path.join(checkpoint, names_of[i]), **piece)
+            _record_chunk(checkpoint, manifest, names_of[i], digest)
         pieces.append(piece)
         bar.update(hi - lo)
     bar.close()
@@ -482,7 +812,7 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         params={name: v for name, v in zip(names, values)},
         ts=cat["ts"], ys=cat["ys"], status=cat["status"].astype(np.int32),
         num_steps=cat["num_steps"], num_events=cat["num_events"], info=settings,
-        exponents=cat.get("exponents"), spread=cat.get("spread"),
+        exponents=cat.get("exponents"), spread=cat.get("spread"), axes=axes, provenance=prov,
     )
     if classify:
         from ._classify import classify as classify_fn

@@ -1,5 +1,6 @@
 """Parameter sweeps: equal to loops, sharding-invariant, resumable, failures flagged."""
 
+import json
 import os
 import subprocess
 import sys
@@ -125,8 +126,8 @@ def test_sweep_with_lyapunov_every_two_periods_and_round_trip(tmp_path, engine):
     again = gj.sweep(model, {"nu": LYAP_NUS[:2]}, np.zeros(2), 5, 3, every=2, lyapunov=True,
                      checkpoint=tmp_path / "ck", **kw)  # resumed from the checkpoint
     assert np.array_equal(again.exponents, res.exponents)
-    res.save(tmp_path / "r.npz")
-    back = gj.SweepResult.load(tmp_path / "r.npz")
+    res.save(tmp_path / "r.nc")
+    back = gj.load_sweep(tmp_path / "r.nc")
     assert np.array_equal(back.exponents, res.exponents)
     assert np.array_equal(back.spread, res.spread, equal_nan=True)
     with pytest.raises(ValueError, match="n_blocks"):
@@ -258,11 +259,11 @@ def test_interrupted_sweep_resumes_bit_identically(tmp_path):
     ckpt = tmp_path / "ckpt"
     slow = """
 import time, gearjax._sweep as S
-orig = S._atomic_savez
-def slow_save(path, **arrays):
-    orig(path, **arrays)
+orig = S._record_chunk
+def slow_record(*args):
+    orig(*args)
     time.sleep(30)  # give the test time to kill us after the first chunk
-S._atomic_savez = slow_save
+S._record_chunk = slow_record
 run(None, checkpoint=sys.argv[1] if len(sys.argv) > 1 else {ckpt!r})
 """
     env = dict(os.environ, PYTHONPATH=ROOT)
@@ -282,6 +283,8 @@ run(None, checkpoint=sys.argv[1] if len(sys.argv) > 1 else {ckpt!r})
     chunks = sorted(p.name for p in ckpt.iterdir() if p.name.startswith("chunk_"))
     assert chunks == ["chunk_000000.npz"]  # interrupted after one of four chunks
     assert not any(p.name.endswith(".tmp") for p in ckpt.iterdir())
+    with open(ckpt / "manifest.json") as f:  # recorded with its hash: it will be reused
+        assert list(json.load(f)["chunks"]) == ["chunk_000000.npz"]
 
     body = f"""
 resumed = run(None, checkpoint={str(ckpt)!r})
@@ -299,7 +302,9 @@ def test_checkpoint_of_a_different_sweep_is_refused(tmp_path):
     model = gj.SatoModel(**BASE)
     gj.sweep(model, {"nu": [1.5, 1.6]}, np.zeros(2), 1, 1, solver=diffrax.Tsit5(),
              checkpoint=tmp_path, progress=False)
-    with pytest.raises(ValueError, match="different sweep"):
+    with pytest.raises(ValueError, match=r"different sweep: swept values of nu: 2 float64 "
+                       r"values in \[1.5, 1.6\] in the checkpoint, 2 float64 values in "
+                       r"\[1.5, 1.7\] in this call"):
         gj.sweep(model, {"nu": [1.5, 1.7]}, np.zeros(2), 1, 1, solver=diffrax.Tsit5(),
                  checkpoint=tmp_path, progress=False)
 
@@ -308,9 +313,10 @@ def test_sweep_result_round_trip(tmp_path):
     model = gj.SatoModel(**BASE)
     res = gj.sweep(model, {"nu": [1.5, 1.6]}, np.zeros(2), 1, 2, solver=diffrax.Tsit5(),
                    progress=False)
-    res.save(tmp_path / "r.npz")
-    back = gj.SweepResult.load(tmp_path / "r.npz")
+    res.save(tmp_path / "r.npz")  # the flat numpy archive (the .nc is in test_results.py)
+    back = gj.load_sweep(tmp_path / "r.npz")
     assert np.array_equal(back.ys, res.ys) and back.params.keys() == res.params.keys()
+    assert back.info == res.info and back.provenance == res.provenance
 
 
 @pytest.mark.parametrize("engine, tol", [("diffrax", 1e-12), ("lanes", 1e-8)])
