@@ -164,7 +164,7 @@ class SweepResult:
         return self.status.shape[0]
 
     def to_xarray(self):
-        """The result as a labelled `xarray.Dataset`.
+        r"""The result as a labelled `xarray.Dataset`.
 
         **Dimensions:** for a `grid` sweep the swept parameters themselves (shape kept, their
         axis values as coordinates); for a list sweep `member` (coordinate 0..batch-1), with
