@@ -1,6 +1,7 @@
 """Results you can keep and trust (issue 14): provenance on every result, labelled sweep
 results (xarray, netCDF, `load_sweep`), checkpoints that cannot lie, 2-D parameter arrays."""
 
+import dataclasses
 import json
 import os
 import warnings
@@ -129,9 +130,14 @@ def test_grid_sweep_keeps_its_shape_and_round_trips_through_netcdf(tmp_path):
     assert g.shape == (3, 2) and list(g.axes) == ["nu", "B"]
     with pytest.raises(TypeError, match="read-only"):
         g["zeta"] = np.ones(6)
-    res = gj.sweep(model, g, np.zeros(2), 5, 4, lyapunov=True, n_blocks=2, classify=True,
-                   **FAST)
+    res = gj.sweep(model, g, np.zeros(2), 5, 4, **FAST)
     assert res.provenance["grid"] == ["nu", "B"]
+    # The optional fields, labelled and stored like the rest (their values are not the point
+    # here: made up, so that the test compiles no tangent engine).
+    rng = np.random.default_rng(0)
+    res = dataclasses.replace(res, exponents=rng.normal(size=(6, 2)), spread=np.full((6, 2),
+                              np.nan), regime=np.arange(6, dtype=np.int32),
+                              period=np.array([1, 2, 0, 1, 4, 0], np.int32))
     ds = res.to_xarray()
     assert ds["points"].dims == ("nu", "B", "record", "state")
     assert dict(ds.sizes) == dict(nu=3, B=2, record=4, state=2, exponent=2)
@@ -158,18 +164,29 @@ def test_grid_sweep_keeps_its_shape_and_round_trips_through_netcdf(tmp_path):
 
     res.save(tmp_path / "sweep.npz")  # the flat numpy archive reads back equal as well
     _assert_same_result(res, gj.load_sweep(tmp_path / "sweep.npz"))
+    # A failed member's NaN points are stored as they are (no fill values).
+    failed = dataclasses.replace(res, ys=res.ys.copy(), status=res.status.copy())
+    failed.ys[2] = np.nan
+    failed.status[2] = int(gj.Status.MAX_STEPS)
+    failed.save(tmp_path / "failed.nc")
+    back = gj.load_sweep(tmp_path / "failed.nc")
+    _assert_same_result(failed, back)
+    assert np.isnan(back.ys[2]).all() and back.n_failed == 1
 
 
 def test_non_scalar_swept_field_as_xarray_and_netcdf(tmp_path):
-    z = 3
-    model = gj.MullerModel(zeta=0.2, nu=1.5, B=3.5, B0=1.0, eta=7.0, a=20.0, b=2.0,
-                           pitch_errors=np.zeros(z))
+    # A Muller sweep over pitch_errors (batch, z) with nu: its arrays as sweep gives them (the
+    # sweep itself is tested in test_sweep.py; here only the labels and the file).
     errors = np.array([[0.0, 0.1, -0.1], [0.2, 0.0, 0.0]])
-    res = gj.sweep(model, {"pitch_errors": errors}, np.zeros(2), 2, 2, every=z, **FAST)
+    res = gj.SweepResult({"pitch_errors": errors, "nu": np.array([1.5, 1.4])},
+                         np.arange(4.0).reshape(2, 2), np.arange(8.0).reshape(2, 2, 2),
+                         np.zeros(2, np.int32), np.array([10, 12], np.int32),
+                         np.array([3, 4], np.int32), {"names": ["pitch_errors", "nu"]},
+                         provenance={"model": {"type": "MullerModel"}})
     ds = res.to_xarray()
     assert ds["pitch_errors"].dims == ("member", "pitch_errors_dim0")
     assert np.array_equal(ds["pitch_errors"].values, errors)
-    assert res.provenance["model"]["type"] == "MullerModel"
+    assert ds["nu"].dims == ("member",) and ds["points"].dims == ("member", "record", "state")
     res.save(tmp_path / "m.nc")
     _assert_same_result(res, gj.load_sweep(tmp_path / "m.nc"))
 
