@@ -97,7 +97,7 @@ def provenance(model=None, options=None, **extra) -> dict:
         "backend": {"platform": jax.default_backend(), "devices": jax.device_count(),
                     "processes": jax.process_count()},
         "x64": bool(jax.config.jax_enable_x64),
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
     out.update({k: _jsonable(v) for k, v in extra.items()})
     return out
