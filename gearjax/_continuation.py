@@ -41,7 +41,7 @@ import numpy as np
 
 from ._custom_types import Array, Float
 from ._integrate import check_count
-from ._models._base import AbstractGearModel
+from ._models._base import AbstractGearModel, checked_model
 from ._options import IntegrationOptions, merge_options
 from ._shooting import (
     ConvergenceError,

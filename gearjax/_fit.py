@@ -60,8 +60,8 @@ import optimistix as optx
 
 from ._custom_types import Array, Float
 from ._data import TransmissionErrorData
-from ._integrate import FlowState, _span_periods, advance, check_count, simulate
-from ._models._base import AbstractGearModel
+from ._integrate import _advance_to, _span_periods, _start, check_count, simulate
+from ._models._base import AbstractGearModel, checked_model
 from ._options import IntegrationOptions, merge_options
 from ._status import Status
 
@@ -145,6 +145,7 @@ def synthetic_transmission_error(model: AbstractGearModel, y0, t1, *, n_samples=
     **Returns:** a `SyntheticTransmissionError` (with `sigma` the constant noise level, and the
     clean signal and states).
     """
+    model = checked_model(model)
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol)
     _check_observation(observation)
     if (n_samples is None) == (sample_rate is None):
@@ -280,10 +281,10 @@ def _segment(model, options, y0, ts):
     its status: a chain of `advance` calls, restarting exactly at each sample."""
 
     def step(state, t_next):
-        state = advance(model, state, t_next, options)
+        state = _advance_to(model, state, t_next, options)
         return state, state.y
 
-    final, ys = jax.lax.scan(step, FlowState.start(model, ts[0], y0), ts[1:])
+    final, ys = jax.lax.scan(step, _start(model, ts[0], y0), ts[1:])
     return jnp.concatenate([y0[None], ys], axis=0), final.status
 
 
@@ -701,6 +702,7 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
     **Returns:** a `FitResult`.
     """
     start = time.perf_counter()
+    model = checked_model(model)
     if optimizer not in _OPTIMIZERS:
         raise ValueError(f"optimizer = {optimizer!r} is not known; allowed: "
                          + ", ".join(map(repr, _OPTIMIZERS)))

@@ -49,7 +49,7 @@ import numpy as np
 import optimistix as optx
 
 from ._custom_types import Array, Float, Int
-from ._models._base import AbstractGearModel
+from ._models._base import AbstractGearModel, checked_model
 from ._options import IntegrationOptions, _Config, merge_options
 from ._options import check_count as check_count  # re-exported: _sweep, _classify, _engine
 from ._options import check_tolerance as check_tolerance
@@ -327,17 +327,25 @@ class FlowState(eqx.Module):
         - `y0`: the state `(x, v)`, shape `(2,)`, finite.
 
         **Returns:** a `FlowState` with status 0 and zero work counters.
+
+        The model's values are checked (`model.check()`), as at every entry point.
         """
-        _check_state(y0)
-        y0 = _as_state(y0)
-        t0 = jnp.asarray(t0, y0.dtype)
-        return cls(t0, y0, jnp.asarray(model.initial_mode(t0, y0), jnp.int32),
-                   jnp.zeros((), jnp.int32), FlowStats.zeros())
+        return _start(checked_model(model), t0, y0)
 
     @property
     def ok(self):
         """`status == Status.SUCCESS` (a boolean array shaped like `status`)."""
         return self.status == Status.SUCCESS
+
+
+def _start(model, t0, y0) -> FlowState:
+    """`FlowState.start` without the model's check (for gearjax's own loops, whose entry point
+    checked the model: a continuation's corrector may step a parameter past its range)."""
+    _check_state(y0)
+    y0 = _as_state(y0)
+    t0 = jnp.asarray(t0, y0.dtype)
+    return FlowState(t0, y0, jnp.asarray(model.initial_mode(t0, y0), jnp.int32),
+                     jnp.zeros((), jnp.int32), FlowStats.zeros())
 
 
 def _advance(model, cfg: _Config, state: FlowState, t1) -> FlowState:
@@ -388,7 +396,15 @@ def advance(model: AbstractGearModel, state: FlowState, t1,
       for one mesh period: inside `jit` over long spans use `options.for_span(periods)`.
 
     **Returns:** the `FlowState` at `t1` (work counters summed).
+
+    The model's values are checked (`model.check()`: a ValueError for concrete values, an
+    `equinox.error_if` at run time for traced ones), as at every entry point.
     """
+    return _advance_to(checked_model(model), state, t1, options)
+
+
+def _advance_to(model, state, t1, options=None) -> FlowState:
+    """`advance` without the model's check (see `_start`)."""
     if not isinstance(state, FlowState):
         raise ValueError(f"state = {state!r} is not a FlowState; allowed: "
                          "gearjax.FlowState.start(model, t0, y0) or the result of advance")
@@ -426,8 +442,12 @@ def flow(model: AbstractGearModel, t0, t1, y0, *, options: IntegrationOptions | 
     **Returns:** `(y1, status, stats)`: the state at `t1` (NaN if the solve failed), the status
     (`gearjax.Status`, 0 on success) and a `FlowStats`.
 
-    Needs float64 for tolerances below ~1e-6.
+    Needs float64 for tolerances below ~1e-6. The model's values are checked
+    (`model.check()`): out-of-range concrete values raise a ValueError naming the parameter;
+    traced ones (inside `jit`/`vmap`/`jax.jacfwd`) raise at run time through
+    `equinox.error_if`.
     """
+    model = checked_model(model)
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
                          max_segments=max_segments, refine_events=refine_events)
     y0 = jnp.asarray(y0)
@@ -523,7 +543,11 @@ def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0,
       `throw=False` failed states are NaN and `status` says why.
 
     **Returns:** a `Solution` with `ts`, `ys` (float64 with x64 enabled), `status`, `stats`.
+
+    The model's values are checked first (`model.check()`), as at every entry point: a model
+    changed with `eqx.tree_at` is refused like a bad constructor argument.
     """
+    model = checked_model(model)
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
                          max_segments=max_segments, refine_events=refine_events)
     if _is_concrete(t0) and not np.isfinite(t0):
@@ -632,8 +656,9 @@ def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, e
     **Returns:** a `PoincareSection` with `ts` `(n_record,)`, `ys` `(n_record, 2)`, `status`,
     `stats`; for a batch every field gets a leading batch axis (on the lane engine
     `stats.num_segments` is 0: it has no segments). Failed solves give NaN points and a
-    nonzero status.
+    nonzero status. The model's values are checked first (`model.check()`).
     """
+    model = checked_model(model)
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
                          max_segments=max_segments, refine_events=refine_events)
     for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 1),

@@ -44,15 +44,16 @@ from ._custom_types import Array, Float, Int
 from ._integrate import (
     FlowState,
     FlowStats,
+    _advance_to,
     _as_state,
     _check_state,
     _is_concrete,
     _result_status,
+    _start,
     _warn_dtype,
-    advance,
     check_count,
 )
-from ._models._base import AbstractGearModel
+from ._models._base import AbstractGearModel, checked_model
 from ._options import IntegrationOptions, merge_options
 from ._status import Status, raise_if_failed
 
@@ -128,17 +129,51 @@ def _gear_transient(model, cfg, y0, mode0, n_transient, t0):
 
     (The `(y, mode, ...)` arguments and results are those `gearjax/_sweep.py` calls with;
     inside, the mode rides in a `FlowState`.)"""
-    dtype = y0.dtype
+    state0 = FlowState(jnp.asarray(t0, y0.dtype), y0, mode0, jnp.zeros((), jnp.int32),
+                       FlowStats.zeros())
+    state = _transient_periods(model, cfg, state0, 0, n_transient, t0)
+    return state.y, state.mode, state.status, state.stats
+
+
+def _transient_periods(model, cfg, state, lo, hi, t0):
+    """Mesh periods `lo..hi-1` (counted from `t0`) of the flow of `state`, no tangents."""
+    dtype = state.y.dtype
     period = model.period
 
     def body(i, state):
         i = jnp.asarray(i).astype(dtype)
-        return advance(model, state, t0 + (i + 1) * period, cfg)
+        return _advance_to(model, state, t0 + (i + 1) * period, cfg)
 
-    state0 = FlowState(jnp.asarray(t0, dtype), y0, mode0, jnp.zeros((), jnp.int32),
-                       FlowStats.zeros())
-    state = jax.lax.fori_loop(0, n_transient, body, state0)
-    return state.y, state.mode, state.status, state.stats
+    return jax.lax.fori_loop(lo, hi, body, state)
+
+
+def _tangent_periods(model, cfg, carry, lo, hi, n_first, t0):
+    """Periods `lo..hi-1` of a tangent stage starting at period index `n_first`.
+
+    `carry = (state, Q, logs, ys)`: the `FlowState`, the orthonormal frame, and the buffers
+    of the per-period logs `(N, n)` and section states `(N, 2)`, filled at rows `lo..hi-1`. A
+    stage run in several pieces equals one run over all its periods (the same loop body).
+    """
+    state, Q, logs, ys = carry
+    dtype = state.y.dtype
+    period = model.period
+    n = state.y.shape[0]
+
+    def body(k, carry):
+        state, Q, logs, ys = carry
+        i = jnp.asarray(n_first + k).astype(dtype)
+
+        def one_period(z):
+            out = _advance_to(model, eqx.tree_at(lambda s: s.y, state, z),
+                              t0 + (i + 1) * period, cfg)
+            return out.y, out
+
+        J, new = jax.jacfwd(one_period, has_aux=True)(state.y)
+        Q1, period_logs = _qr_logs(J, Q)
+        Q1 = jnp.where(new.ok, Q1, jnp.eye(n, dtype=dtype))
+        return new, Q1, logs.at[k].set(period_logs), ys.at[k].set(state.y)
+
+    return jax.lax.fori_loop(lo, hi, body, (state, Q, logs, ys))
 
 
 def _gear_tangent_stage(model, cfg, y, mode, status, stats, n_first, n_periods, t0):
@@ -146,26 +181,11 @@ def _gear_tangent_stage(model, cfg, y, mode, status, stats, n_first, n_periods, 
     the section states at the start of each period, and the final carry
     `(y, mode, Q, status, stats)`."""
     dtype = y.dtype
-    period = model.period
     n = y.shape[0]
-
-    def body(carry, i):
-        state, Q = carry
-
-        def one_period(z):
-            out = advance(model, eqx.tree_at(lambda s: s.y, state, z), t0 + (i + 1) * period,
-                          cfg)
-            return out.y, out
-
-        J, new = jax.jacfwd(one_period, has_aux=True)(state.y)
-        Q1, logs = _qr_logs(J, Q)
-        Q1 = jnp.where(new.ok, Q1, jnp.eye(n, dtype=dtype))
-        return (new, Q1), (logs, state.y)
-
-    idx = (n_first + jnp.arange(n_periods)).astype(dtype)
-    t_first = jnp.asarray(t0, dtype) + jnp.asarray(n_first).astype(dtype) * period
-    carry0 = (FlowState(t_first, y, mode, status, stats), jnp.eye(n, dtype=dtype))
-    (state, Q), (logs, ys) = jax.lax.scan(body, carry0, idx)
+    t_first = jnp.asarray(t0, dtype) + jnp.asarray(n_first).astype(dtype) * model.period
+    carry0 = (FlowState(t_first, y, mode, status, stats), jnp.eye(n, dtype=dtype),
+              jnp.zeros((n_periods, n), dtype), jnp.zeros((n_periods, n), dtype))
+    state, Q, logs, ys = _tangent_periods(model, cfg, carry0, 0, n_periods, n_first, t0)
     return logs, ys, (state.y, state.mode, Q, state.status, state.stats)
 
 
@@ -269,8 +289,52 @@ def lyapunov_points_ode(f, cfg, y0, args, period, n_transient: int, n_periods: i
     return _finish(logs, status, tau, n_blocks)
 
 
-_gear_jit = eqx.filter_jit(lyapunov_points)
 _ode_jit = eqx.filter_jit(lyapunov_points_ode)
+_start_jit = eqx.filter_jit(_start)
+_transient_jit = eqx.filter_jit(_transient_periods)
+_tangent_jit = eqx.filter_jit(_tangent_periods)
+_finish_jit = eqx.filter_jit(_finish)
+
+
+def _gear_spectrum(model, cfg, y0, n_transient: int, n_periods: int, n_blocks: int, t0,
+                   progress: bool) -> LyapunovResult:
+    """`lyapunov_points` as a host loop over pieces of periods, with a progress bar.
+
+    The transient and the tangent stage run in pieces of one block of periods (of the
+    convergence estimate) each, every piece one call of the same compiled loop (the bounds
+    are traced: one compilation per stage); the results equal one `lyapunov_points` call bit
+    for bit (tested). With traced inputs (inside `jit`) each stage is one piece.
+    """
+    from tqdm.auto import tqdm
+
+    dtype = y0.dtype
+    t0 = jnp.asarray(t0, dtype)
+    traced = not _is_concrete(y0, t0, *jax.tree_util.tree_leaves(model))
+    piece = max(1, n_periods // min(n_blocks, n_periods))
+    n = y0.shape[0]
+
+    def pieces(total):
+        step = max(total, 1) if traced else piece
+        return [(lo, min(lo + step, total)) for lo in range(0, total, step)]
+
+    bar = tqdm(total=n_transient + n_periods, desc="lyapunov_spectrum", unit="period",
+               disable=not progress or traced)
+    start = _start_jit(model, t0, y0)
+    state = FlowState(t0, y0, start.mode, jnp.zeros((), jnp.int32), FlowStats.zeros())
+    for lo, hi in pieces(n_transient):
+        state = _transient_jit(model, cfg, state, jnp.asarray(lo), jnp.asarray(hi), t0)
+        bar.update(hi - lo)
+    n_first = jnp.asarray(n_transient)
+    t_first = t0 + n_first.astype(dtype) * model.period
+    carry = (FlowState(t_first, state.y, state.mode, state.status, state.stats),
+             jnp.eye(n, dtype=dtype), jnp.zeros((n_periods, n), dtype),
+             jnp.zeros((n_periods, n), dtype))
+    for lo, hi in pieces(n_periods):
+        carry = _tangent_jit(model, cfg, carry, jnp.asarray(lo), jnp.asarray(hi), n_first, t0)
+        bar.update(hi - lo)
+    bar.close()
+    state, _, logs, _ = carry
+    return _finish_jit(logs, state.status, model.period, n_blocks)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -280,7 +344,8 @@ _ode_jit = eqx.filter_jit(lyapunov_points_ode)
 def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None, period=None,
                       t0: float = 0.0, options: IntegrationOptions | None = None, rtol=None,
                       atol=None, solver=None, n_blocks: int = 10, max_steps=None,
-                      max_segments=None, refine_events=None, throw=True) -> LyapunovResult:
+                      max_segments=None, refine_events=None, throw=True,
+                      progress: bool = True) -> LyapunovResult:
     r"""The Lyapunov spectrum of a gear model or of any ODE, per unit time (Benettin's method).
 
     $$\lambda_i = \lim_{N\to\infty}\frac{1}{N\tau}\sum_{k<N}\ln|(R_k)_{ii}|,\qquad
@@ -314,6 +379,9 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
       fewer than two blocks `spread` is NaN).
     - `throw`: raise `SolveFailedError` on failure (outside `jit`); with `throw=False` the
       result holds NaN and the status.
+    - `progress`: show a tqdm progress bar (on stderr) of the mesh periods done, as
+      `gearjax.sweep` does (default True; gear models only). The periods run in pieces of one
+      block (`n_periods // n_blocks` periods) each; the result does not depend on it.
 
     **Returns:** a `LyapunovResult` (`exponents` sorted descending, `spread`, `running`,
     `status`, `sum`).
@@ -331,14 +399,15 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
             )
         if args is not None:
             raise ValueError(f"args = {args!r} is not allowed for a gear model; allowed: None")
+        system = checked_model(system, "system")
         _check_state(y0)
         y0 = _as_state(y0)
         if y0.shape != (2,):
             raise ValueError(f"y0 must have shape (2,) = (x, v); got shape {y0.shape}")
         _warn_dtype(y0, opts.rtol)
         # n_transient and t0 traced: no recompilation when they change.
-        result = _gear_jit(system, opts.for_span(1), y0, jnp.asarray(n_transient), n_periods,
-                           n_blocks, jnp.asarray(t0, y0.dtype))
+        result = _gear_spectrum(system, opts.for_span(1), y0, n_transient, n_periods, n_blocks,
+                                t0, progress)
     elif callable(system):
         if period is None:
             raise ValueError(

@@ -46,8 +46,8 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from ._custom_types import Array, Bool, Float, Int
-from ._integrate import FlowState, advance, check_count
-from ._models._base import AbstractGearModel
+from ._integrate import _advance_to, _start, check_count
+from ._models._base import AbstractGearModel, checked_model
 from ._options import IntegrationOptions, merge_options
 from ._status import Status, raise_if_failed
 
@@ -133,7 +133,7 @@ def linearise(model, options, Y, periods: int, param=None, value=None, with_para
         span = periods * mod.period
         t0 = span * (i / m)
         t1 = span * ((i + 1) / m)
-        end = advance(mod, FlowState.start(mod, t0, y), t1, options)
+        end = _advance_to(mod, _start(mod, t0, y), t1, options)
         return end.y, (end.y, end.status)
 
     if param is None:
@@ -340,10 +340,10 @@ def _initial_segments(model, options, y0, periods: int, segments: int):
     dtype = y0.dtype
 
     def step(state, i):
-        return advance(model, state, span * ((i + 1) / segments), options), state.y
+        return _advance_to(model, state, span * ((i + 1) / segments), options), state.y
 
     idx = jnp.arange(segments).astype(dtype)
-    final, ys = jax.lax.scan(step, FlowState.start(model, jnp.zeros((), dtype), y0), idx)
+    final, ys = jax.lax.scan(step, _start(model, jnp.zeros((), dtype), y0), idx)
     return ys, final.status
 
 
@@ -422,6 +422,7 @@ def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
     **Returns:** a `PeriodicOrbit` (state, monodromy matrix, Floquet multipliers, stability,
     residual, Newton history, convergence flag, status).
     """
+    model = checked_model(model)
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
                          max_segments=max_segments, refine_events=refine_events)
     check_shooting_options(periods, segments, newton_tol, max_iter, opts)

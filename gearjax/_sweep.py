@@ -39,7 +39,7 @@ from ._engine._loop import _default_max_steps
 from ._engine._method import method_of
 from ._integrate import _check_state, check_count, poincare_points
 from ._lyapunov import _finish, _gear_tangent_stage, _gear_transient
-from ._models._base import AbstractGearModel
+from ._models._base import AbstractGearModel, checked_model
 from ._options import merge_options
 from ._status import Status
 
@@ -186,8 +186,8 @@ def _check_params(model, params):
     if n == 0:
         raise ValueError(f"params[{names[0]!r}] has no values; allowed: at least one value per "
                          "member")
-    # Range checks of the model class, applied to the whole batch at once.
-    _swept_model(model, names, [jnp.asarray(v) for v in values]).__check_init__()
+    # The model's range checks (`model.check()`, the constructor's), on the whole batch at once.
+    checked_model(_swept_model(model, names, [jnp.asarray(v) for v in values]))
     return names, values, n
 
 

@@ -11,24 +11,37 @@ import numpy as np
 from .._custom_types import Array, Float, Int
 
 
-def as_float_array(value, name: str) -> Float[Array, "..."]:
-    """Convert a numeric parameter to a floating-point JAX array (ints become the default float)."""
+def as_float_array(value, name: str, *, scalar: bool = True) -> Float[Array, "..."]:
+    """Convert a numeric parameter to a floating-point JAX array (ints become the default float).
+
+    With `scalar=True` (a scalar field given to a model's constructor) an array of any other
+    shape is refused: a batch of models is built by `gearjax.sweep` or by `jax.vmap` over a
+    function that builds one model, not by an array-valued field.
+    """
     if isinstance(value, jax.core.Tracer):
-        return value
-    try:
-        arr = jnp.asarray(value)
-    except TypeError as e:
-        raise ValueError(f"{name} must be a number, got {value!r}") from e
-    if not (jnp.issubdtype(arr.dtype, jnp.floating) or jnp.issubdtype(arr.dtype, jnp.integer)):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    if not jnp.issubdtype(arr.dtype, jnp.floating) or isinstance(value, (int, float)):
-        # Python numbers become strongly typed arrays of the default float dtype.
-        arr = jnp.asarray(value, dtype=jax.dtypes.canonicalize_dtype(jnp.float64))
+        arr = value
+    else:
+        try:
+            arr = jnp.asarray(value)
+        except TypeError as e:
+            raise ValueError(f"{name} must be a number, got {value!r}") from e
+        if not (jnp.issubdtype(arr.dtype, jnp.floating)
+                or jnp.issubdtype(arr.dtype, jnp.integer)):
+            raise ValueError(f"{name} must be a real number, got {value!r}")
+        if not jnp.issubdtype(arr.dtype, jnp.floating) or isinstance(value, (int, float)):
+            # Python numbers become strongly typed arrays of the default float dtype.
+            arr = jnp.asarray(value, dtype=jax.dtypes.canonicalize_dtype(jnp.float64))
+    if scalar and jnp.ndim(arr) != 0:
+        raise ValueError(
+            f"{name} has shape {jnp.shape(arr)}; allowed: a scalar (one model has one value of "
+            f"{name}). For a batch of values use gearjax.sweep(model, {{{name!r}: values}}, "
+            "...), or jax.vmap a function that builds one model from one value"
+        )
     return arr
 
 
 def _concrete(x):
-    """The value of `x` as numpy, or None when it is traced (checks are skipped under jit)."""
+    """The value of `x` as numpy, or None when it is traced."""
     if x is None or isinstance(x, jax.core.Tracer):
         return None
     return np.asarray(x)
@@ -36,14 +49,26 @@ def _concrete(x):
 
 def check_parameter(name, value, *, low=-math.inf, high=math.inf, low_open=False,
                     high_open=False, allowed: str):
-    """Raise a ValueError naming the parameter, its value and the allowed range.
+    """Check a parameter against its allowed range; returns `value` (checked).
 
-    Applies to concrete values only (inside `jit`/`vmap` the fields are tracers and cannot be
-    checked without a host callback; the entry points check before tracing).
+    A concrete value (or a batch of values, any shape) outside the range raises a ValueError
+    naming the parameter, the first bad value and the allowed range. A traced value (inside
+    `jit`, `vmap`, `jax.jacfwd`, ...) is returned wrapped by `equinox.error_if`, which raises
+    at run time with the same message (less the value) if any entry is out of range: use the
+    returned value for the check to take effect. Non-finite values are refused too.
     """
+    if value is None:
+        return value
     arr = _concrete(value)
     if arr is None:
-        return
+        x = value
+        bad = ~jnp.isfinite(x)
+        if low > -math.inf:
+            bad = bad | ((x <= low) if low_open else (x < low))
+        if high < math.inf:
+            bad = bad | ((x >= high) if high_open else (x > high))
+        return eqx.error_if(x, jnp.any(bad), f"{name} is out of range (or not finite); "
+                            f"allowed: {allowed}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} = {value!r} is not finite; allowed: {allowed}")
     bad_low = (arr <= low) if low_open else (arr < low)
@@ -52,6 +77,34 @@ def check_parameter(name, value, *, low=-math.inf, high=math.inf, low_open=False
     if np.any(bad):
         shown = arr if arr.ndim == 0 else arr[bad].reshape(-1)[0]
         raise ValueError(f"{name} = {float(shown)!r} is out of range; allowed: {allowed}")
+    return value
+
+
+def check_fields(model, checks):
+    """Apply `check_parameter` to fields of `model`; returns the model with checked fields.
+
+    `checks`: `(field, name, kwargs)` triples (`name` is the parameter's name in messages, e.g.
+    the constructor argument). Concrete fields are only checked (the same model comes back);
+    traced ones are replaced by their `equinox.error_if`-wrapped values.
+    """
+    fields, values = [], []
+    for field, name, kwargs in checks:
+        value = getattr(model, field)
+        checked = check_parameter(name, value, **kwargs)
+        if checked is not value:
+            fields.append(field)
+            values.append(checked)
+    if not fields:
+        return model
+    return eqx.tree_at(lambda m: tuple(getattr(m, f) for f in fields), model, tuple(values))
+
+
+def checked_model(model, name: str = "model"):
+    """`model.check()` for an entry point of gearjax; a non-model is refused by name."""
+    if not isinstance(model, AbstractGearModel):
+        raise ValueError(f"{name} = {model!r} is not a gearjax model; allowed: an "
+                         "AbstractGearModel such as gearjax.SatoModel or gearjax.MullerModel")
+    return model.check()
 
 
 class AbstractGearModel(eqx.Module):
@@ -77,6 +130,23 @@ class AbstractGearModel(eqx.Module):
     eta: eqx.AbstractVar[Float[Array, ""]]
     theta: eqx.AbstractVar[Float[Array, ""]]
     smoothing: eqx.AbstractVar[Float[Array, ""] | None]
+
+    @abc.abstractmethod
+    def check(self) -> "AbstractGearModel":
+        """Check every parameter against its allowed range; returns the model.
+
+        The one check of a model's values: the constructor runs it, and so does every entry
+        point of gearjax (`simulate`, `poincare`, `flow`, `advance`, `FlowState.start`,
+        `sweep`, `find_periodic_orbit`, `continuation`, `lyapunov_spectrum`, `fit`, ...), so a
+        model changed with `eqx.tree_at` is refused like a bad constructor argument: a
+        ValueError naming the parameter, its value and the allowed range. Fields may hold a
+        batch of values (as `gearjax.sweep` builds); each value is checked. Traced fields
+        (inside `jit`/`vmap`/`jax.jacfwd`) are checked at run time by `equinox.error_if`: the
+        returned model carries those checks, use it.
+        """
+
+    def __check_init__(self):
+        self.check()
 
     @property
     def period(self) -> Float[Array, ""]:

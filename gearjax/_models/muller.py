@@ -51,13 +51,14 @@ continuous at a switch, so a switch late by $h$ changes the state by $O(h^2/|\do
 
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .. import _contact
 from .._custom_types import Array, Float, Int
-from ._base import AbstractGearModel, as_float_array, check_parameter
+from ._base import AbstractGearModel, as_float_array, check_fields, check_parameter
 
 BACK, FREE, DRIVE = _contact.BACK, _contact.SEPARATED, _contact.DRIVE
 
@@ -111,21 +112,27 @@ def torques_to_excitation(P, delta_P, i):
     return float(delta_P) / (float(P) * ratio), 1.0
 
 
-def _relief(xi, eps):
-    """Tip-relief shape $r(\\xi)$ of the path coordinate $\\xi = s/(\\varepsilon T)$, numpy."""
+def _min_profile(contact_ratio, a, b, xp=np):
+    """Smallest profile deviation $a\\,r(\\xi) + b\\,\\xi$ over the path $\\xi \\in [0, 1]$.
+
+    Broadcasts over equal-shaped `contact_ratio`, `a`, `b` (a batch of models); `xp` is `np`
+    for concrete values or `jnp` for traced ones.
+    """
+    eps = xp.asarray(contact_ratio)[..., None]
+    a = xp.asarray(a)[..., None]
+    b = xp.asarray(b)[..., None]
     entry, exit_ = (eps - 1) / eps, 1 / eps
-    return np.where(xi < entry, (entry - xi) ** 2, np.where(xi > exit_, (xi - exit_) ** 2, 0.0))
-
-
-def _min_profile(contact_ratio, a, b):
-    """Smallest profile deviation $a\\,r(\\xi) + b\\,\\xi$ over the path $\\xi \\in [0, 1]$."""
-    eps = float(contact_ratio)
-    xi = np.concatenate([np.linspace(0.0, 1.0, 401), [(eps - 1) / eps, 1 / eps]])
-    if a != 0:
-        # Vertices of the entry and exit parabolas, where a minimum can lie inside a zone.
-        xi = np.concatenate([xi, [(eps - 1) / eps - b / (2 * a), 1 / eps - b / (2 * a)]])
-        xi = xi[(xi >= 0) & (xi <= 1)]
-    return float(np.min(a * _relief(xi, eps) + b * xi))
+    grid = xp.broadcast_to(xp.linspace(0.0, 1.0, 401, dtype=eps.dtype),
+                           eps.shape[:-1] + (401,))
+    # Vertices of the entry and exit parabolas, where a minimum can lie inside a zone (a
+    # vertex outside [0, 1] is clipped onto an end, which the grid holds already).
+    shift = b / (2 * xp.where(a != 0, a, 1.0))
+    vertices = xp.where(a != 0, xp.clip(xp.concatenate([entry - shift, exit_ - shift], -1),
+                                         0.0, 1.0), 0.0)
+    xi = xp.concatenate([grid, entry, exit_, vertices], axis=-1)
+    relief = xp.where(xi < entry, (entry - xi) ** 2,
+                      xp.where(xi > exit_, (xi - exit_) ** 2, 0.0))
+    return xp.min(a * relief + b * xi, axis=-1)
 
 
 class MullerModel(AbstractGearModel):
@@ -187,7 +194,11 @@ class MullerModel(AbstractGearModel):
       $t$ are exact, not smoothed.
 
     All numeric parameters are array fields (vmappable, differentiable); the dimensions
-    ($z$) are static through the shape of `pitch_errors`.
+    ($z$) are static through the shape of `pitch_errors`. The scalar ones take one value each:
+    an array-valued argument is refused (a batch of models comes from `gearjax.sweep`, or from
+    `jax.vmap` over a function that builds one model). The values are checked by `check`, here
+    and again at every entry point of gearjax, so a model changed with `eqx.tree_at` is refused
+    like a bad argument.
     """
 
     zeta: Float[Array, ""]
@@ -261,34 +272,53 @@ class MullerModel(AbstractGearModel):
         self.pair_stiffness = stiff
         self.smoothing = None if smoothing is None else as_float_array(smoothing, "smoothing")
 
-    def __check_init__(self):
-        check_parameter("zeta", self.zeta, low=0.0, allowed="zeta >= 0")
-        check_parameter("nu", self.nu, low=0.0, low_open=True, allowed="nu > 0")
-        check_parameter("B", self.B, allowed="any finite number")
-        check_parameter("B0", self.B0, allowed="any finite number")
-        check_parameter("eta", self.eta, low=0.0, allowed="eta >= 0")
-        check_parameter("theta", self.theta, allowed="any finite number")
-        check_parameter("contact_ratio", self.contact_ratio, low=1.0, high=2.0, low_open=True,
-                        high_open=True, allowed="1 < contact_ratio < 2")
-        check_parameter("a", self.a, allowed="any finite number")
-        check_parameter("b", self.b, allowed="any finite number")
-        check_parameter("pitch_errors", self.pitch_errors, allowed="finite numbers")
-        check_parameter("pair_stiffness", self.pair_stiffness, low=0.0, low_open=True,
-                        allowed="two positive numbers (double zone, single zone)")
+    def check(self) -> "MullerModel":
+        """Check every parameter against its allowed range; returns the model.
+
+        Run by the constructor and by every entry point of gearjax (see
+        `AbstractGearModel.check`): a model changed with `eqx.tree_at` is refused with the
+        constructor's message. Traced fields are checked at run time (`equinox.error_if`).
+        """
+        finite = dict(allowed="any finite number")
+        checks = [
+            ("zeta", "zeta", dict(low=0.0, allowed="zeta >= 0")),
+            ("nu", "nu", dict(low=0.0, low_open=True, allowed="nu > 0")),
+            ("B", "B", finite),
+            ("B0", "B0", finite),
+            ("eta", "eta", dict(low=0.0, allowed="eta >= 0")),
+            ("theta", "theta", finite),
+            ("contact_ratio", "contact_ratio",
+             dict(low=1.0, high=2.0, low_open=True, high_open=True,
+                  allowed="1 < contact_ratio < 2")),
+            ("a", "a", finite),
+            ("b", "b", finite),
+            ("pitch_errors", "pitch_errors", dict(allowed="finite numbers")),
+            ("pair_stiffness", "pair_stiffness",
+             dict(low=0.0, low_open=True,
+                  allowed="two positive numbers (double zone, single zone)")),
+        ]
         if self.smoothing is not None:
-            check_parameter("smoothing", self.smoothing, low=0.0, low_open=True,
-                            allowed="smoothing > 0 (or None for the exact model)")
-        concrete = [np.asarray(f) for f in (self.contact_ratio, self.a, self.b, self.eta)
-                    if not isinstance(f, jax.core.Tracer)]
-        if len(concrete) == 4 and all(f.ndim == 0 for f in concrete):
-            eps, a, b, eta = (float(f) for f in concrete)
-            lowest = _min_profile(eps, a, b)
-            if eta + 2 * lowest < 0:
-                raise ValueError(
-                    f"eta + 2 min(a r(xi) + b xi) = {eta + 2 * lowest!r} (a = {a!r}, b = {b!r}, "
-                    f"eta = {eta!r}): the drive- and back-flank zones of a pair overlap; "
-                    "allowed: eta + 2 min_xi(a r(xi) + b xi) >= 0"
-                )
+            checks.append(("smoothing", "smoothing", dict(
+                low=0.0, low_open=True, allowed="smoothing > 0 (or None for the exact model)")))
+        model = check_fields(self, checks)
+        fields = (model.contact_ratio, model.a, model.b, model.eta)
+        allowed = ("the drive- and back-flank zones of a pair overlap; allowed: "
+                   "eta + 2 min_xi(a r(xi) + b xi) >= 0")
+        if any(isinstance(f, jax.core.Tracer) for f in fields):
+            eps, a, b, eta = jnp.broadcast_arrays(*fields)
+            # After the range checks above (their error_if on the same values).
+            overlap = eta + 2 * _min_profile(eps, a, b, jnp) < 0
+            return eqx.tree_at(lambda m: m.eta, model,
+                               eqx.error_if(model.eta, jnp.any(overlap), allowed))
+        eps, a, b, eta = np.broadcast_arrays(*(np.asarray(f, float) for f in fields))
+        margin = eta + 2 * _min_profile(eps, a, b, np)
+        if np.any(margin < 0):
+            i = np.unravel_index(np.argmin(margin), margin.shape)
+            raise ValueError(
+                f"eta + 2 min(a r(xi) + b xi) = {float(margin[i])!r} (a = {float(a[i])!r}, "
+                f"b = {float(b[i])!r}, eta = {float(eta[i])!r}): {allowed}"
+            )
+        return model
 
     # -- geometry of the mesh ---------------------------------------------------------------
 

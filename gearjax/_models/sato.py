@@ -5,7 +5,7 @@ import jax.numpy as jnp
 
 from .. import _contact, _stiffness
 from .._custom_types import Array, Float
-from ._base import AbstractGearModel, as_float_array, check_parameter
+from ._base import AbstractGearModel, as_float_array, check_fields
 
 
 class SatoModel(AbstractGearModel):
@@ -32,9 +32,12 @@ class SatoModel(AbstractGearModel):
     - `smoothing`: `None` for the exact piecewise model, or $\delta > 0$ for the smoothed model
       (softplus backlash; logistic steps of width $\delta$ for the rectangular law's jumps).
 
-    All numeric parameters are array fields: they can be batched with `jax.vmap`, swept and
-    differentiated. The model itself follows the input dtype; the paper's tolerances need
-    float64 (`jax.config.update("jax_enable_x64", True)`).
+    All numeric parameters are scalar array fields: they can be batched with `jax.vmap`, swept
+    and differentiated; an array-valued argument is refused (a batch of models comes from
+    `gearjax.sweep`, or from `jax.vmap` over a function that builds one model). The values are
+    checked by `check`, here and again at every entry point of gearjax, so a model changed with
+    `eqx.tree_at` is refused like a bad argument. The model itself follows the input dtype;
+    the paper's tolerances need float64 (`jax.config.update("jax_enable_x64", True)`).
     """
 
     zeta: Float[Array, ""]
@@ -70,22 +73,33 @@ class SatoModel(AbstractGearModel):
             self.k0 = as_float_array(stiffness, "stiffness")
         self.smoothing = None if smoothing is None else as_float_array(smoothing, "smoothing")
 
-    def __check_init__(self):
-        check_parameter("zeta", self.zeta, low=0.0, allowed="zeta >= 0")
-        check_parameter("nu", self.nu, low=0.0, low_open=True, allowed="nu > 0")
-        check_parameter("B", self.B, allowed="any finite number")
-        check_parameter("B0", self.B0, allowed="any finite number")
-        check_parameter("eta", self.eta, low=0.0, allowed="eta >= 0")
-        check_parameter("theta", self.theta, allowed="any finite number")
-        check_parameter("contact_ratio", self.contact_ratio, low=1.0, high=2.0, low_open=True,
-                        high_open=True, allowed="1 < contact_ratio < 2")
+    def check(self) -> "SatoModel":
+        """Check every parameter against its allowed range; returns the model.
+
+        Run by the constructor and by every entry point of gearjax (see
+        `AbstractGearModel.check`): a model changed with `eqx.tree_at` is refused with the
+        constructor's message. Traced fields are checked at run time (`equinox.error_if`).
+        """
+        finite = dict(allowed="any finite number")
+        checks = [
+            ("zeta", "zeta", dict(low=0.0, allowed="zeta >= 0")),
+            ("nu", "nu", dict(low=0.0, low_open=True, allowed="nu > 0")),
+            ("B", "B", finite),
+            ("B0", "B0", finite),
+            ("eta", "eta", dict(low=0.0, allowed="eta >= 0")),
+            ("theta", "theta", finite),
+            ("contact_ratio", "contact_ratio",
+             dict(low=1.0, high=2.0, low_open=True, high_open=True,
+                  allowed="1 < contact_ratio < 2")),
+        ]
         if self.stiffness == "constant":
-            check_parameter("stiffness", self.k0, low=0.0, low_open=True,
-                            allowed="a positive constant, or one of 'trapezoidal', "
-                            "'rectangular', 'sinusoidal'")
+            checks.append(("k0", "stiffness", dict(
+                low=0.0, low_open=True, allowed="a positive constant, or one of 'trapezoidal', "
+                "'rectangular', 'sinusoidal'")))
         if self.smoothing is not None:
-            check_parameter("smoothing", self.smoothing, low=0.0, low_open=True,
-                            allowed="smoothing > 0 (or None for the exact model)")
+            checks.append(("smoothing", "smoothing", dict(
+                low=0.0, low_open=True, allowed="smoothing > 0 (or None for the exact model)")))
+        return check_fields(self, checks)
 
     # -- mesh stiffness -------------------------------------------------------------------
 
