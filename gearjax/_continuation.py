@@ -374,11 +374,15 @@ def _pd_test(p, tau):
 
 
 def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max_step, locate,
-         cos_min=0.9, growth=1.5):
+         progress=False, cos_min=0.9, growth=1.5):
     """The predictor-corrector loop from an accepted first point with its tangent."""
+    from tqdm.auto import tqdm
+
     n = 2 * ct.m
     lo, hi = bounds
     points = [p_start]
+    bar = tqdm(total=max_steps, initial=1, desc="continuation", unit="point",
+               disable=not progress)
     bifs = []
     h = step
     termination = "max_steps"
@@ -422,6 +426,8 @@ def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max
                 bp, _ = _locate(ct, PERIOD_DOUBLING, _pd_test, p, q)
                 bifs.append(dataclasses.replace(bp, index=len(points) - 1))
         points.append(q)
+        bar.update(1)
+        bar.set_postfix_str(f"{ct.param} = {float(q.z[n]):.6g}", refresh=False)
         if termination == "bounds":
             break
         # Closed branch (an isola, or a period-2p branch that came back onto itself).
@@ -434,6 +440,7 @@ def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max
             h = min(h * growth, max_step)
         elif q.n_iter >= 6:
             h = max(h / growth, min_step)
+    bar.close()
     return points, bifs, termination
 
 
@@ -464,13 +471,22 @@ def _to_branch(ct, points, bifs, bounds, termination, options):
     )
 
 
-def _check_bounds(bounds, lam0, param):
+def _check_bounds(bounds, lam0, param, model):
     try:
         lo, hi = (float(b) for b in bounds)
     except (TypeError, ValueError) as e:
         raise ValueError(f"bounds = {bounds!r} must be a pair (low, high) of numbers") from e
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
         raise ValueError(f"bounds = {bounds!r} is out of range; allowed: finite low < high")
+    # The branch stays within the bounds: both must lie in the parameter's allowed range (the
+    # model's own check, as at every entry point).
+    dtype = jnp.result_type(getattr(model, param))
+    for end in (lo, hi):
+        try:
+            checked_model(with_parameter(model, param, jnp.asarray(end, dtype)))
+        except ValueError as e:
+            raise ValueError(f"bounds = ({lo!r}, {hi!r}) for {param} reach outside its allowed "
+                             f"range: {e}") from None
     if not (lo <= lam0 <= hi):
         raise ValueError(
             f"the starting value {param} = {lam0!r} lies outside bounds = ({lo}, {hi})")
@@ -496,7 +512,8 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
                  max_step: float | None = None, direction: int = +1, param_weight: float = 1.0,
                  options: IntegrationOptions | None = None, rtol=None, atol=None, solver=None,
                  newton_tol: float = 1e-8, max_corrector_iter: int = 8, locate: bool = True,
-                 max_solver_steps=None, max_segments=None, refine_events=None) -> Branch:
+                 max_solver_steps=None, max_segments=None, refine_events=None,
+                 progress: bool = True) -> Branch:
     r"""Pseudo-arclength continuation of a periodic orbit in one numeric model parameter.
 
     Follows the branch of period-`orbit.periods` orbits through `orbit` in the parameter
@@ -529,9 +546,16 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
     - `newton_tol`: corrector tolerance (residual $\le$ `newton_tol` $(1 + \max|Y|)$).
     - `max_corrector_iter`: Newton iterations per correction.
     - `locate`: locate bifurcations by root solves (else only the branch is computed).
+    - `progress`: show a tqdm progress bar (on stderr) of the branch points found out of
+      `max_steps`, with the current parameter value, as `gearjax.sweep` does (default True).
 
     **Returns:** a `Branch` with its `bifurcations` (a list of `BifurcationPoint`).
+
+    The model is checked first (`model.check()`, as at every entry point), and so are both
+    `bounds`: a bound outside the parameter's allowed range (e.g. `zeta < 0`) is refused with
+    the model's message.
     """
+    model = checked_model(model)
     _check_param(model, param)
     if not isinstance(orbit, PeriodicOrbit):
         raise ValueError(f"orbit must be a PeriodicOrbit (from find_periodic_orbit), got "
@@ -548,7 +572,7 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
     check_shooting_options(periods, m, newton_tol, max_corrector_iter, integration)
     max_step = _check_steps(step, max_steps, min_step, max_step)
     lam0 = float(getattr(model, param))
-    bounds = _check_bounds(bounds, lam0, param)
+    bounds = _check_bounds(bounds, lam0, param, model)
     record = dict(step=step, max_steps=max_steps, min_step=min_step, max_step=max_step,
                   param_weight=param_weight, newton_tol=newton_tol,
                   max_corrector_iter=max_corrector_iter, locate=locate,
@@ -570,7 +594,7 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
     t0 = t0 * direction  # `e` border makes t0[n] > 0
     p0 = _Point(corr, t0, 0.0)
     points, bifs, termination = _run(ct, p0, bounds, step, max_steps, min_step, max_step,
-                                     locate)
+                                     locate, progress)
     return _to_branch(ct, points, bifs, bounds, termination, record)
 
 
@@ -592,7 +616,8 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
                   step: float | None = None, max_steps: int | None = None,
                   direction: int = +1, options: IntegrationOptions | None = None, rtol=None,
                   atol=None, solver=None, max_solver_steps=None, max_segments=None,
-                  refine_events=None, **continuation_options) -> Branch:
+                  refine_events=None, progress: bool = True,
+                  **continuation_options) -> Branch:
     r"""Switch from a period doubling of `branch` onto the period-doubled branch and continue it.
 
     The period-$2p$ orbit near the period doubling $(Y^*, \lambda^*)$ is
@@ -620,8 +645,10 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
     - `**continuation_options`: other options of `continuation` (`min_step`, `max_step`,
       `param_weight`, `newton_tol`, `max_corrector_iter`, `locate`; default: those of
       `branch`).
+    - `progress`: show a progress bar, as in `continuation` (default True).
 
-    **Returns:** the period-$2p$ `Branch` (with `2m` segments).
+    **Returns:** the period-$2p$ `Branch` (with `2m` segments). The bounds are checked
+    against the parameter's allowed range, as in `continuation`.
     """
     bp = branch.bifurcations[bifurcation] if isinstance(bifurcation, (int, np.integer)) \
         else bifurcation
@@ -657,7 +684,7 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
                     opts["max_corrector_iter"], opts["param_weight"])
     n = 2 * m
     lam = bp.param_value
-    bounds = _check_bounds(bounds, lam, branch.param)
+    bounds = _check_bounds(bounds, lam, branch.param, checked_model(branch.model))
     # Segment transition matrices at the bifurcation, for the period-p system.
     ct1 = _Continuer(branch.model, branch.param, branch.periods, m1, opts["integration"],
                      opts["newton_tol"], opts["max_corrector_iter"], opts["param_weight"])
@@ -693,7 +720,7 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
     t0 = ct.tangent(corr, dirn)
     p0 = _Point(corr, t0, 0.0)
     points, bifs, termination = _run(ct, p0, bounds, opts["step"], opts["max_steps"],
-                                     opts["min_step"], max_step, opts["locate"])
+                                     opts["min_step"], max_step, opts["locate"], progress)
     opts["max_step"] = max_step
     return _to_branch(ct, points, bifs, bounds, termination, opts)
 

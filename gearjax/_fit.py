@@ -624,6 +624,7 @@ def _parameter_guesses(model, params, bounds):
         hi = None if hi is None or hi == math.inf else float(hi)
         if lo is not None and hi is not None and not lo < hi:
             raise ValueError(f"bounds for {name!r} = ({lo}, {hi}): allowed lower < upper")
+        _check_bounds_in_range(model, name, lo, hi)
         if not math.isfinite(value) or (lo is not None and value <= lo) or (
                 hi is not None and value >= hi):
             allowed = {"range": f"{lo} < {name} < {hi}", "lower": f"{name} > {lo}",
@@ -634,6 +635,26 @@ def _parameter_guesses(model, params, bounds):
         kinds.append((kind, lo, hi))
         u0.append(_to_unconstrained(kind, lo, hi, value))
     return names, tuple(kinds), u0
+
+
+def _check_bounds_in_range(model, name, lo, hi):
+    """The fitted values stay strictly inside `(lo, hi)`: both ends must lie in the allowed range
+    of the parameter (`model.check()`), or be its open end (e.g. `zeta` > 0 for `zeta >= 0`,
+    `nu > 0`)."""
+    dtype = getattr(model, name).dtype
+    for end, inward in ((lo, math.inf), (hi, -math.inf)):
+        if end is None:
+            continue
+        try:
+            checked_model(eqx.tree_at(lambda m: getattr(m, name), model, jnp.asarray(end, dtype)))
+        except ValueError as e:
+            try:
+                just_inside = np.nextafter(end, inward)
+                checked_model(eqx.tree_at(lambda m: getattr(m, name), model,
+                                          jnp.asarray(just_inside, dtype)))
+            except ValueError:
+                raise ValueError(f"bounds for {name!r} = ({lo}, {hi}) reach outside its allowed "
+                                 f"range: {e}") from None
 
 
 def _state_from_data(ts, te, i):
@@ -683,7 +704,8 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
       of state, times `1/sigma` when `sigma` is given).
     - `sigma`: standard uncertainty of `te` (scalar or per sample); residuals are divided by it.
     - `bounds`: `{name: (lower, upper)}` overriding the defaults (`zeta`, `nu`, `eta` > 0;
-      `1 < contact_ratio < 2`; others unbounded); `None` for an open side.
+      `1 < contact_ratio < 2`; others unbounded); `None` for an open side. Bounds reaching
+      outside a parameter's allowed range (`model.check()`) are refused.
     - `observation`: `"x"` (default), `"v"`, or `h(model, t, y)` vectorised over samples.
     - `optimizer`: `"levenberg-marquardt"` (default: Marquardt-scaled LM on the host, one
       compiled residual-and-Jacobian call per step), `"optimistix-lm"`

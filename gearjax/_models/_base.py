@@ -69,6 +69,14 @@ def check_parameter(name, value, *, low=-math.inf, high=math.inf, low_open=False
             bad = bad | ((x >= high) if high_open else (x > high))
         return eqx.error_if(x, jnp.any(bad), f"{name} is out of range (or not finite); "
                             f"allowed: {allowed}")
+    if arr.ndim == 0:
+        # The common case (one model), in Python floats: a few microseconds per parameter.
+        v = float(arr)
+        if not math.isfinite(v):
+            raise ValueError(f"{name} = {value!r} is not finite; allowed: {allowed}")
+        if (v <= low if low_open else v < low) or (v >= high if high_open else v > high):
+            raise ValueError(f"{name} = {v!r} is out of range; allowed: {allowed}")
+        return value
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} = {value!r} is not finite; allowed: {allowed}")
     bad_low = (arr <= low) if low_open else (arr < low)
@@ -104,7 +112,8 @@ def checked_model(model, name: str = "model"):
     if not isinstance(model, AbstractGearModel):
         raise ValueError(f"{name} = {model!r} is not a gearjax model; allowed: an "
                          "AbstractGearModel such as gearjax.SatoModel or gearjax.MullerModel")
-    return model.check()
+    # (Called through the class: an equinox bound method is a module built per access.)
+    return type(model).check(model)
 
 
 class AbstractGearModel(eqx.Module):
@@ -146,7 +155,7 @@ class AbstractGearModel(eqx.Module):
         """
 
     def __check_init__(self):
-        self.check()
+        type(self).check(self)
 
     @property
     def period(self) -> Float[Array, ""]:

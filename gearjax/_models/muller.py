@@ -122,14 +122,14 @@ def _min_profile(contact_ratio, a, b, xp=np):
     a = xp.asarray(a)[..., None]
     b = xp.asarray(b)[..., None]
     entry, exit_ = (eps - 1) / eps, 1 / eps
-    grid = xp.broadcast_to(xp.linspace(0.0, 1.0, 401, dtype=eps.dtype),
-                           eps.shape[:-1] + (401,))
-    # Vertices of the entry and exit parabolas, where a minimum can lie inside a zone (a
-    # vertex outside [0, 1] is clipped onto an end, which the grid holds already).
+    # The deviation is quadratic on the entry and exit zones and linear between: its minimum
+    # lies on a zone's end or on a parabola's vertex (clipped into [0, 1]; a clipped vertex is
+    # an end, a vertex in another zone is just one more point of the function).
+    ends = xp.broadcast_to(xp.asarray([0.0, 1.0], dtype=eps.dtype), eps.shape[:-1] + (2,))
     shift = b / (2 * xp.where(a != 0, a, 1.0))
     vertices = xp.where(a != 0, xp.clip(xp.concatenate([entry - shift, exit_ - shift], -1),
                                          0.0, 1.0), 0.0)
-    xi = xp.concatenate([grid, entry, exit_, vertices], axis=-1)
+    xi = xp.concatenate([ends, entry, exit_, vertices], axis=-1)
     relief = xp.where(xi < entry, (entry - xi) ** 2,
                       xp.where(xi > exit_, (xi - exit_) ** 2, 0.0))
     return xp.min(a * relief + b * xi, axis=-1)
