@@ -129,7 +129,8 @@ class AbstractGearModel(eqx.Module):
     Smoothed models (`smoothing` not None) have a single mode and no events.
 
     Concrete models provide all abstract variables and methods below; nothing concrete is
-    overridden (the equinox abstract/final pattern).
+    overridden (the equinox abstract/final pattern) except `check`, the model's range check
+    (the default checks nothing).
     """
 
     zeta: eqx.AbstractVar[Float[Array, ""]]
@@ -140,7 +141,6 @@ class AbstractGearModel(eqx.Module):
     theta: eqx.AbstractVar[Float[Array, ""]]
     smoothing: eqx.AbstractVar[Float[Array, ""] | None]
 
-    @abc.abstractmethod
     def check(self) -> "AbstractGearModel":
         """Check every parameter against its allowed range; returns the model.
 
@@ -152,7 +152,12 @@ class AbstractGearModel(eqx.Module):
         batch of values (as `gearjax.sweep` builds); each value is checked. Traced fields
         (inside `jit`/`vmap`/`jax.jacfwd`) are checked at run time by `equinox.error_if`: the
         returned model carries those checks, use it.
+
+        The default checks nothing: a model of your own states its ranges by overriding
+        `check` (raise a ValueError naming the parameter, return the model); it is the one
+        concrete method a model overrides.
         """
+        return self
 
     def __check_init__(self):
         type(self).check(self)
