@@ -61,14 +61,9 @@ def check_parameter(name, value, *, low=-math.inf, high=math.inf, low_open=False
         return value
     arr = _concrete(value)
     if arr is None:
-        x = value
-        bad = ~jnp.isfinite(x)
-        if low > -math.inf:
-            bad = bad | ((x <= low) if low_open else (x < low))
-        if high < math.inf:
-            bad = bad | ((x >= high) if high_open else (x > high))
-        return eqx.error_if(x, jnp.any(bad), f"{name} is out of range (or not finite); "
-                            f"allowed: {allowed}")
+        bad, msg = _traced_check(name, value, low=low, high=high, low_open=low_open,
+                                 high_open=high_open, allowed=allowed)
+        return eqx.error_if(value, bad, msg)
     if arr.ndim == 0:
         # The common case (one model), in Python floats: a few microseconds per parameter.
         v = float(arr)
@@ -88,6 +83,17 @@ def check_parameter(name, value, *, low=-math.inf, high=math.inf, low_open=False
     return value
 
 
+def _traced_check(name, x, *, low=-math.inf, high=math.inf, low_open=False, high_open=False,
+                  allowed: str):
+    """The predicate (any entry bad) and message of `check_parameter` for a traced value."""
+    bad = ~jnp.isfinite(x)
+    if low > -math.inf:
+        bad = bad | ((x <= low) if low_open else (x < low))
+    if high < math.inf:
+        bad = bad | ((x >= high) if high_open else (x > high))
+    return jnp.any(bad), f"{name} is out of range (or not finite); allowed: {allowed}"
+
+
 def check_fields(model, checks):
     """Apply `check_parameter` to fields of `model`; returns the model with checked fields.
 
@@ -95,16 +101,23 @@ def check_fields(model, checks):
     the constructor argument). Concrete fields are only checked (the same model comes back);
     traced ones are replaced by their `equinox.error_if`-wrapped values.
     """
-    fields, values = [], []
+    fields, values, preds, msgs = [], [], [], []
     for field, name, kwargs in checks:
         value = getattr(model, field)
-        checked = check_parameter(name, value, **kwargs)
-        if checked is not value:
+        if isinstance(value, jax.core.Tracer):
+            bad, msg = _traced_check(name, value, **kwargs)
             fields.append(field)
-            values.append(checked)
+            values.append(value)
+            preds.append(bad)
+            msgs.append(msg)
+        else:
+            check_parameter(name, value, **kwargs)
     if not fields:
         return model
-    return eqx.tree_at(lambda m: tuple(getattr(m, f) for f in fields), model, tuple(values))
+    # One run-time check (one `lax.cond`) for all traced fields, naming the first bad one.
+    preds = jnp.stack(preds)
+    values = eqx.branched_error_if(tuple(values), jnp.any(preds), jnp.argmax(preds), msgs)
+    return eqx.tree_at(lambda m: tuple(getattr(m, f) for f in fields), model, values)
 
 
 def checked_model(model, name: str = "model"):
