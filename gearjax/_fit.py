@@ -60,8 +60,8 @@ import optimistix as optx
 
 from ._custom_types import Array, Float
 from ._data import TransmissionErrorData
-from ._integrate import FlowState, _span_periods, advance, check_count, simulate
-from ._models._base import AbstractGearModel
+from ._integrate import _advance_to, _span_periods, _start, check_count, simulate
+from ._models._base import AbstractGearModel, checked_model
 from ._options import IntegrationOptions, merge_options
 from ._provenance import provenance
 from ._status import Status
@@ -146,6 +146,7 @@ def synthetic_transmission_error(model: AbstractGearModel, y0, t1, *, n_samples=
     **Returns:** a `SyntheticTransmissionError` (with `sigma` the constant noise level, and the
     clean signal and states).
     """
+    model = checked_model(model)
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol)
     _check_observation(observation)
     if (n_samples is None) == (sample_rate is None):
@@ -281,10 +282,10 @@ def _segment(model, options, y0, ts):
     its status: a chain of `advance` calls, restarting exactly at each sample."""
 
     def step(state, t_next):
-        state = advance(model, state, t_next, options)
+        state = _advance_to(model, state, t_next, options)
         return state, state.y
 
-    final, ys = jax.lax.scan(step, FlowState.start(model, ts[0], y0), ts[1:])
+    final, ys = jax.lax.scan(step, _start(model, ts[0], y0), ts[1:])
     return jnp.concatenate([y0[None], ys], axis=0), final.status
 
 
@@ -628,6 +629,7 @@ def _parameter_guesses(model, params, bounds):
         hi = None if hi is None or hi == math.inf else float(hi)
         if lo is not None and hi is not None and not lo < hi:
             raise ValueError(f"bounds for {name!r} = ({lo}, {hi}): allowed lower < upper")
+        _check_bounds_in_range(model, name, lo, hi)
         if not math.isfinite(value) or (lo is not None and value <= lo) or (
                 hi is not None and value >= hi):
             allowed = {"range": f"{lo} < {name} < {hi}", "lower": f"{name} > {lo}",
@@ -638,6 +640,26 @@ def _parameter_guesses(model, params, bounds):
         kinds.append((kind, lo, hi))
         u0.append(_to_unconstrained(kind, lo, hi, value))
     return names, tuple(kinds), u0
+
+
+def _check_bounds_in_range(model, name, lo, hi):
+    """The fitted values stay strictly inside `(lo, hi)`: both ends must lie in the allowed range
+    of the parameter (`model.check()`), or be its open end (e.g. `zeta` > 0 for `zeta >= 0`,
+    `nu > 0`)."""
+    dtype = getattr(model, name).dtype
+    for end, inward in ((lo, math.inf), (hi, -math.inf)):
+        if end is None:
+            continue
+        try:
+            checked_model(eqx.tree_at(lambda m: getattr(m, name), model, jnp.asarray(end, dtype)))
+        except ValueError as e:
+            try:
+                just_inside = np.nextafter(end, inward)
+                checked_model(eqx.tree_at(lambda m: getattr(m, name), model,
+                                          jnp.asarray(just_inside, dtype)))
+            except ValueError:
+                raise ValueError(f"bounds for {name!r} = ({lo}, {hi}) reach outside its allowed "
+                                 f"range: {e}") from None
 
 
 def _state_from_data(ts, te, i):
@@ -687,7 +709,8 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
       of state, times `1/sigma` when `sigma` is given).
     - `sigma`: standard uncertainty of `te` (scalar or per sample); residuals are divided by it.
     - `bounds`: `{name: (lower, upper)}` overriding the defaults (`zeta`, `nu`, `eta` > 0;
-      `1 < contact_ratio < 2`; others unbounded); `None` for an open side.
+      `1 < contact_ratio < 2`; others unbounded); `None` for an open side. Bounds reaching
+      outside a parameter's allowed range (`model.check()`) are refused.
     - `observation`: `"x"` (default), `"v"`, or `h(model, t, y)` vectorised over samples.
     - `optimizer`: `"levenberg-marquardt"` (default: Marquardt-scaled LM on the host, one
       compiled residual-and-Jacobian call per step), `"optimistix-lm"`
@@ -706,6 +729,7 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
     **Returns:** a `FitResult`.
     """
     start = time.perf_counter()
+    model = checked_model(model)
     if optimizer not in _OPTIMIZERS:
         raise ValueError(f"optimizer = {optimizer!r} is not known; allowed: "
                          + ", ".join(map(repr, _OPTIMIZERS)))
