@@ -312,7 +312,7 @@ def regime_map(model: AbstractGearModel, grid: dict, y0, n_transient: int, n_rec
                n_lyap_periods: int, *, t0: float = 0.0, options=None, rtol=None, atol=None,
                solver=None, n_blocks: int = 10, max_steps: int | None = None,
                chunk_size: int | None = None,
-               devices=None, checkpoint=None, progress: bool = False, max_period: int = 16,
+               devices=None, checkpoint=None, progress: bool = True, max_period: int = 16,
                tol: float = 1e-6, chaos_threshold=None, n_sigma: float = 3.0,
                lambda_floor: float = 1e-3) -> RegimeMap:
     r"""Classify the response over a grid of model parameters (Poincaré section + Lyapunov).

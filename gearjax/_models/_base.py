@@ -11,12 +11,15 @@ import numpy as np
 from .._custom_types import Array, Float, Int
 
 
-def as_float_array(value, name: str, *, scalar: bool = True) -> Float[Array, "..."]:
+def as_float_array(value, name: str, *, scalar: bool = True,
+                   field: str | None = None) -> Float[Array, "..."]:
     """Convert a numeric parameter to a floating-point JAX array (ints become the default float).
 
     With `scalar=True` (a scalar field given to a model's constructor) an array of any other
     shape is refused: a batch of models is built by `gearjax.sweep` or by `jax.vmap` over a
-    function that builds one model, not by an array-valued field.
+    function that builds one model, not by an array-valued field. `field` names the model field
+    that holds the value when it differs from the argument `name` (the message tells to sweep
+    the field).
     """
     if isinstance(value, jax.core.Tracer):
         arr = value
@@ -34,7 +37,8 @@ def as_float_array(value, name: str, *, scalar: bool = True) -> Float[Array, "..
     if scalar and jnp.ndim(arr) != 0:
         raise ValueError(
             f"{name} has shape {jnp.shape(arr)}; allowed: a scalar (one model has one value of "
-            f"{name}). For a batch of values use gearjax.sweep(model, {{{name!r}: values}}, "
+            f"{name}). For a batch of values use gearjax.sweep(model, {{{field or name!r}: "
+            "values}, "
             "...), or jax.vmap a function that builds one model from one value"
         )
     return arr

@@ -70,7 +70,7 @@ class SatoModel(AbstractGearModel):
             self.k0 = jnp.ones_like(self.nu)
         else:
             self.stiffness = "constant"
-            self.k0 = as_float_array(stiffness, "stiffness")
+            self.k0 = as_float_array(stiffness, "stiffness", field="k0")
         self.smoothing = None if smoothing is None else as_float_array(smoothing, "smoothing")
 
     def check(self) -> "SatoModel":
