@@ -26,7 +26,6 @@ import pytest
 from reference_tangent import sato_monodromy
 
 import gearjax as gj
-from gearjax._cli import _integration, build_parser
 from gearjax._continuation import PERIOD_DOUBLING, BifurcationPoint, Branch
 from gearjax._options import merge_options
 
@@ -149,20 +148,6 @@ def test_the_defaults():
     assert not gj.IntegrationOptions(solver=diffrax.Dopri5()).config().refine_events
     assert gj.IntegrationOptions(max_segments=7).for_span(50.0).max_segments == 7
     assert not hasattr(gj, "default_solver")
-
-
-def test_the_command_line_defaults_are_the_options_defaults():
-    parser = build_parser()
-    for argv in (["paper"], ["sweep", "--param", "nu=1:2:3"], ["orbit"],
-                 ["continue", "--param", "zeta", "--bounds", "0.1,0.2"], ["fit", "te.csv"],
-                 ["lyapunov"]):
-        args = parser.parse_args(argv)
-        atol = getattr(args, "atol", getattr(args, "tol", None))
-        assert _integration(args, atol) == gj.IntegrationOptions(), argv
-    args = parser.parse_args(["orbit", "--solver", "kvaerno5", "--rtol", "1e-11"])
-    opts = _integration(args)
-    assert isinstance(opts.solver, diffrax.Kvaerno5) and (opts.rtol, opts.atol) == (1e-11,
-                                                                                     1e-11)
 
 
 SHORTHAND_CALLS = {

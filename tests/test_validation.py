@@ -182,8 +182,9 @@ def test_traced_out_of_range_raises_at_run_time_and_jacfwd_works():
     ],
 )
 def test_array_valued_scalar_argument_names_it_and_sweep(build, name):
+    field = "k0" if name == "stiffness" else name  # the field that holds a constant stiffness
     with pytest.raises(ValueError, match=rf"^{name} has shape \(\d,\); allowed: a scalar .*"
-                                         rf"gearjax\.sweep\(model, \{{'{name}': values\}}"):
+                                         rf"gearjax\.sweep\(model, \{{'{field}': values\}}"):
         build()
 
 
