@@ -381,7 +381,7 @@ def _pd_test(p, tau):
 def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max_step, locate,
          progress=False, cos_min=0.9, growth=1.5):
     """The predictor-corrector loop from an accepted first point with its tangent."""
-    from tqdm.auto import tqdm
+    from ._progress import progress_bar as tqdm
 
     n = 2 * ct.m
     lo, hi = bounds

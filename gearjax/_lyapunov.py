@@ -312,7 +312,7 @@ def _gear_spectrum(model, cfg, y0, n_transient: int, n_periods: int, n_blocks: i
     are traced: one compilation per stage); the results equal one `lyapunov_points` call bit
     for bit (tested). With traced inputs (inside `jit`) each stage is one piece.
     """
-    from tqdm.auto import tqdm
+    from ._progress import progress_bar as tqdm
 
     dtype = y0.dtype
     t0 = jnp.asarray(t0, dtype)

@@ -253,7 +253,7 @@ def paper_figures(out_dir, *, n_transient=300, n_record=2000, n_phase=40, sample
 
     Needs float64 (`jax.config.update("jax_enable_x64", True)`).
     """
-    from tqdm.auto import tqdm
+    from ._progress import progress_bar as tqdm
 
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol)
     cases = select_cases(cases)

@@ -789,7 +789,7 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
             if piece is not None:
                 done[i] = piece
 
-    from tqdm.auto import tqdm
+    from ._progress import progress_bar as tqdm
 
     bar = tqdm(total=n, desc="sweep", unit="member", disable=not progress)
     bar.update(sum(min(chunk_size, n - i * chunk_size) for i in done))

@@ -119,6 +119,8 @@ def test_sweep_command_values_match_reference_for_a_list(cli, tmp_path):
     assert prov["options"]["rtol"] == 1e-10 and prov["options"]["atol"] == 1e-10
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_sweep_command_values_match_reference_on_a_grid(cli, tmp_path):
     # Two parameters with --grid: the outer product, each member at its own values; a string
     # --set (the stiffness law) reaches the model too.
@@ -139,6 +141,8 @@ def test_sweep_command_values_match_reference_on_a_grid(cli, tmp_path):
         assert z["regime"].shape == (4,)
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_command_line_keeps_compiled_programs_on_disk(tmp_path):
     # On by default (GEARJAX_CACHE_DIR or ~/.cache/gearjax/jax); --no-compile-cache: nothing.
     args = ["sweep", "--param", "nu=1.3,1.5", "--transient", "1", "--record", "2"]
@@ -402,6 +406,8 @@ def test_ctrl_c_keeps_finished_chunks_and_prints_the_resume_command(cli_error, m
         np.testing.assert_allclose(a["param_nu"], [1.3, 1.4, 1.5, 1.6], rtol=1e-15)
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_lyapunov_command_is_the_public_calls(cli, tmp_path, capsys):
     # The command's numbers are those of gearjax.lyapunov_spectrum and gearjax.classify with the
     # same options (here --atol apart from --rtol), and its file carries the provenance.

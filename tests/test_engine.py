@@ -313,6 +313,8 @@ def test_bad_engine_input():
         run_sections(models, np.zeros((3, 2)), 1, 1)
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_batched_poincare_runs_on_the_lane_engine_and_matches_the_reference():
     # A batch of initial states of one model (basins, coexisting orbits): gj.poincare on the
     # lane engine, against the scipy reference from each state and against the diffrax path.

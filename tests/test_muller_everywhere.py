@@ -79,7 +79,10 @@ ORBIT_CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(ORBIT_CASES))
+# The period-3 case with pitch errors is slow (24 s): CI runs it with -m slow.
+@pytest.mark.parametrize("case", [
+    pytest.param(c, marks=pytest.mark.slow) if c == "period-3-pitch-errors" else c
+    for c in ORBIT_CASES])
 def test_periodic_orbit_monodromy_against_reference_fd(case):
     extra, guess, p = ORBIT_CASES[case]
     d = DAMPED | extra

@@ -58,6 +58,9 @@ def test_the_stored_notebook_carries_its_outputs(path):
     assert os.path.getsize(path) < 2_000_000
 
 
+# Executing a notebook, even small, takes 20-80 s (measured on 2 cores): they run in the slow
+# suite (CI runs it); the default run checks the stored notebooks and their outputs.
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=os.path.basename)
 def test_notebook_runs_small(path, tmp_path, monkeypatch):
     # The kernel inherits this environment: the small size, and this checkout's gearjax.

@@ -262,6 +262,8 @@ def test_bad_options_argument_and_bad_advance():
 # FlowState and advance
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_advance_over_two_half_periods_is_flow_over_one_bit_for_bit():
     model = _model(BACK_FLANK)
     T = float(model.period)
@@ -285,6 +287,8 @@ def test_advance_over_two_half_periods_is_flow_over_one_bit_for_bit():
     np.testing.assert_array_equal(np.asarray(batch.y), np.asarray(batch_flow))
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_a_failed_state_stays_failed():
     model = _model()
     T = float(model.period)

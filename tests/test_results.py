@@ -74,6 +74,8 @@ def test_provenance_of_orbit_and_branch():
     assert branch.provenance["continuation"]["step"] == 0.002
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_provenance_of_fit():
     true = gj.SatoModel(**BASE)
     data = gj.synthetic_transmission_error(true, (0.5, 0.0), 8.0, n_samples=40, noise=0.0,
@@ -271,6 +273,8 @@ def test_checkpoint_refusal_names_the_setting_with_both_values(tmp_path):
         _sweep(0.08, tmp_path)
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_lane_checkpoint_written_on_two_devices_resumes_on_one(tmp_path):
     if len(jax.devices()) < 2:
         pytest.skip("needs two CPU devices (import gearjax on a machine with 2+ cores)")

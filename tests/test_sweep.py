@@ -71,7 +71,8 @@ LYAP_BASE = dict(zeta=0.1, nu=1.5, B=3.5, B0=1.0, eta=7.0)
 LYAP_NUS = np.array([1.2, 2.0, 2.6])  # periodic responses at zeta = 0.1 (no chaos amplification)
 
 
-@pytest.mark.parametrize("engine", ["diffrax", "lanes"])
+# The diffrax engine's variant is slow (37 s): CI runs it with -m slow.
+@pytest.mark.parametrize("engine", [pytest.param("diffrax", marks=pytest.mark.slow), "lanes"])
 def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum(engine):
     model = gj.SatoModel(**LYAP_BASE)
     kw = dict(solver=diffrax.Tsit5(), progress=False, engine=engine)
@@ -98,6 +99,8 @@ def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum(engine):
     assert gj.Regime.PERIODIC in res.regime.tolist()
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_lane_engine_lyapunov_with_an_implicit_solver():
     # Kvaerno5 re-steps onto located switches, so its lanes carry the tangents of (t, y, h), not
     # y alone: against lyapunov_spectrum on the diffrax path at a tight tolerance.
@@ -255,6 +258,8 @@ print("MAXDIFF", np.max(np.abs(a.ys - b.ys)), "LYAPDIFF",
     assert lyap_diff < 1e-9
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_interrupted_sweep_resumes_bit_identically(tmp_path):
     ckpt = tmp_path / "ckpt"
     slow = """

@@ -221,6 +221,8 @@ def test_lyapunov_progress_bar_and_pieces_are_bit_identical(capsys):
     assert bool(shown.ok) and np.all(np.isfinite(shown.running))
 
 
+# slow (15-40 s; the default run must stay under 10 min on 2 cores): CI runs it with -m slow
+@pytest.mark.slow
 def test_continuation_progress_bar(capsys):
     # A strongly damped period-1 orbit, continued three points in nu.
     model = gj.SatoModel(zeta=0.3, nu=1.5, B=0.5, B0=1.0, eta=7.0)
