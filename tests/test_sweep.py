@@ -208,6 +208,9 @@ def run(devices, checkpoint=None):
 """
 
 
+# slow (21-94 s; tests/test_engine.py keeps the bit-identity across lanes, neighbours and
+# device counts in the default run): CI runs it with -m slow
+@pytest.mark.slow
 def test_lane_engine_sweep_is_bit_identical_across_devices_and_chunks_and_resumes(tmp_path):
     # The lane engine: a member's result depends on neither the device count nor the chunk
     # size, so a checkpoint written on one device resumes on two.
@@ -324,7 +327,9 @@ def test_sweep_result_round_trip(tmp_path):
     assert back.info == res.info and back.provenance == res.provenance
 
 
-@pytest.mark.parametrize("engine, tol", [("diffrax", 1e-12), ("lanes", 1e-8)])
+# The diffrax engine's variant is slow (22 s): CI runs it with -m slow.
+@pytest.mark.parametrize("engine, tol", [pytest.param("diffrax", 1e-12, marks=pytest.mark.slow),
+                                         ("lanes", 1e-8)])
 def test_sweep_over_a_non_scalar_field_equals_loop(engine, tol):
     # One pitch-error vector per member (shape (batch, z)); sections every z periods. A damped
     # set: at zeta = 0.08 the batch-composition effect of vmapped events (docs/integration.md)
