@@ -224,7 +224,9 @@ def test_paper_command_on_fig8_at_a_tiny_size(cli, tmp_path):
     assert cli(["paper", "--cases", "fig8", "--transient", "3", "--record", "4", "--phase",
                 "2", "--solver", "tsit5", "--out", str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert list(summary) == ["fig8"]
+    # One case, and the command line's provenance (model of the case, options, versions).
+    assert list(summary) == ["fig8", "provenance"]
+    assert summary["provenance"]["versions"]["gearjax"] == gj.__version__
     s = summary["fig8"]
     assert s["n_section_points"] == 4 and "negative" in s["paper_says"]
     assert (tmp_path / "fig8.png").stat().st_size > 10_000
