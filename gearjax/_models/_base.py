@@ -98,6 +98,31 @@ def _traced_check(name, x, *, low=-math.inf, high=math.inf, low_open=False, high
     return jnp.any(bad), f"{name} is out of range (or not finite); allowed: {allowed}"
 
 
+_FINITE = dict(allowed="any finite number")
+
+
+def common_checks(model, extra=()) -> list:
+    """The `check_fields` list of a gear model: the fields every model has (zeta, nu, B, B0,
+    eta, theta, contact_ratio), then the model's own `extra` checks, then `smoothing` when the
+    model is smoothed. One place for the ranges the Sato and Müller models share."""
+    checks = [
+        ("zeta", "zeta", dict(low=0.0, allowed="zeta >= 0")),
+        ("nu", "nu", dict(low=0.0, low_open=True, allowed="nu > 0")),
+        ("B", "B", _FINITE),
+        ("B0", "B0", _FINITE),
+        ("eta", "eta", dict(low=0.0, allowed="eta >= 0")),
+        ("theta", "theta", _FINITE),
+        ("contact_ratio", "contact_ratio",
+         dict(low=1.0, high=2.0, low_open=True, high_open=True,
+              allowed="1 < contact_ratio < 2")),
+        *extra,
+    ]
+    if model.smoothing is not None:
+        checks.append(("smoothing", "smoothing", dict(
+            low=0.0, low_open=True, allowed="smoothing > 0 (or None for the exact model)")))
+    return checks
+
+
 def check_fields(model, checks):
     """Apply `check_parameter` to fields of `model`; returns the model with checked fields.
 

@@ -58,7 +58,14 @@ import numpy as np
 
 from .. import _contact
 from .._custom_types import Array, Float, Int
-from ._base import AbstractGearModel, as_float_array, check_fields, check_parameter
+from ._base import (
+    _FINITE,
+    AbstractGearModel,
+    as_float_array,
+    check_fields,
+    check_parameter,
+    common_checks,
+)
 
 BACK, FREE, DRIVE = _contact.BACK, _contact.SEPARATED, _contact.DRIVE
 
@@ -279,27 +286,14 @@ class MullerModel(AbstractGearModel):
         `AbstractGearModel.check`): a model changed with `eqx.tree_at` is refused with the
         constructor's message. Traced fields are checked at run time (`equinox.error_if`).
         """
-        finite = dict(allowed="any finite number")
-        checks = [
-            ("zeta", "zeta", dict(low=0.0, allowed="zeta >= 0")),
-            ("nu", "nu", dict(low=0.0, low_open=True, allowed="nu > 0")),
-            ("B", "B", finite),
-            ("B0", "B0", finite),
-            ("eta", "eta", dict(low=0.0, allowed="eta >= 0")),
-            ("theta", "theta", finite),
-            ("contact_ratio", "contact_ratio",
-             dict(low=1.0, high=2.0, low_open=True, high_open=True,
-                  allowed="1 < contact_ratio < 2")),
-            ("a", "a", finite),
-            ("b", "b", finite),
+        checks = common_checks(self, [
+            ("a", "a", _FINITE),
+            ("b", "b", _FINITE),
             ("pitch_errors", "pitch_errors", dict(allowed="finite numbers")),
             ("pair_stiffness", "pair_stiffness",
              dict(low=0.0, low_open=True,
                   allowed="two positive numbers (double zone, single zone)")),
-        ]
-        if self.smoothing is not None:
-            checks.append(("smoothing", "smoothing", dict(
-                low=0.0, low_open=True, allowed="smoothing > 0 (or None for the exact model)")))
+        ])
         model = check_fields(self, checks)
         fields = (model.contact_ratio, model.a, model.b, model.eta)
         allowed = ("the drive- and back-flank zones of a pair overlap; allowed: "

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 
 from .. import _contact, _stiffness
 from .._custom_types import Array, Float
-from ._base import AbstractGearModel, as_float_array, check_fields
+from ._base import AbstractGearModel, as_float_array, check_fields, common_checks
 
 
 class SatoModel(AbstractGearModel):
@@ -80,25 +80,12 @@ class SatoModel(AbstractGearModel):
         `AbstractGearModel.check`): a model changed with `eqx.tree_at` is refused with the
         constructor's message. Traced fields are checked at run time (`equinox.error_if`).
         """
-        finite = dict(allowed="any finite number")
-        checks = [
-            ("zeta", "zeta", dict(low=0.0, allowed="zeta >= 0")),
-            ("nu", "nu", dict(low=0.0, low_open=True, allowed="nu > 0")),
-            ("B", "B", finite),
-            ("B0", "B0", finite),
-            ("eta", "eta", dict(low=0.0, allowed="eta >= 0")),
-            ("theta", "theta", finite),
-            ("contact_ratio", "contact_ratio",
-             dict(low=1.0, high=2.0, low_open=True, high_open=True,
-                  allowed="1 < contact_ratio < 2")),
-        ]
+        extra = []
         if self.stiffness == "constant":
-            checks.append(("k0", "stiffness", dict(
+            extra.append(("k0", "stiffness", dict(
                 low=0.0, low_open=True, allowed="a positive constant, or one of 'trapezoidal', "
                 "'rectangular', 'sinusoidal'")))
-        if self.smoothing is not None:
-            checks.append(("smoothing", "smoothing", dict(
-                low=0.0, low_open=True, allowed="smoothing > 0 (or None for the exact model)")))
+        checks = common_checks(self, extra)
         return check_fields(self, checks)
 
     # -- mesh stiffness -------------------------------------------------------------------
