@@ -262,6 +262,20 @@ class AbstractGearModel(eqx.Module):
     def mesh_force(self, t, y) -> Float[Array, "..."]:
         """The mesh force $F(t, x)$ (the paper's dynamic load), by value, broadcasting over t, y."""
 
+    def switching_functions(self, t, y) -> Float[Array, "... 2"]:
+        r"""The two contact switching functions $(h_s, h_b)$ at `(t, y)`, by value.
+
+        $h_s$ (tooth separation) is positive while the drive flanks are in contact and
+        $h_b$ (back-flank contact) positive while the back flanks are apart; an orbit *grazes*
+        a contact boundary where the minimum over its period of one of them is zero (see
+        `gearjax.continuation` and `gearjax.bifurcation_curve`). The default is the single
+        mesh's, $h_s = x$ and $h_b = x + \eta$; the Müller model overrides it with the tooth
+        pairs in mesh. Broadcasts over `t` and `y` (`y` of shape `(..., 2)`).
+        """
+        del t
+        x = jnp.asarray(y)[..., 0]
+        return jnp.stack([x, x + self.eta], axis=-1)
+
     def vector_field(self, t, y, args=None) -> Float[Array, " 2"]:
         """The full vector field $f(t, y)$ evaluated by value (kinks included), `f(t, y, args)`."""
         del args

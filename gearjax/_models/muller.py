@@ -524,6 +524,20 @@ class MullerModel(AbstractGearModel):
             force = force + k[j] * g
         return force
 
+    def switching_functions(self, t, y) -> Float[Array, "... 2"]:
+        r"""$(h_s, h_b)$ of the mesh: $h_s = \max_j (x - e_j)$ over the pairs in mesh (positive
+        while some pair is in drive contact) and $h_b = \min_j (x + \eta + e^b_j)$ (positive
+        while no pair touches its back flank), by value; see
+        `AbstractGearModel.switching_functions`."""
+        t, x = self._by_value_args(t, y)
+        m_float, c, piece = self._period_piece(t)
+        e, e_back, _, k = self._pairs(c, piece, m_float.astype(jnp.int32))
+        inf = jnp.full_like(x, jnp.inf)
+        sep = jnp.maximum(x - e[0], jnp.where(k[1] > 0, x - e[1], -inf))
+        back = jnp.minimum(x + self.eta + e_back[0],
+                           jnp.where(k[1] > 0, x + self.eta + e_back[1], inf))
+        return jnp.stack([sep, back], axis=-1)
+
     def contact_states(self, t, y) -> Int[Array, "... 2"]:
         """Contact state (0 back, 1 free, 2 drive) of the (new, old) pairs by value.
 
