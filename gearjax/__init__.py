@@ -32,6 +32,11 @@ from ._continuation import (
     continuation as continuation,
     switch_branch as switch_branch,
 )
+from ._curves import (
+    bifurcation_curve as bifurcation_curve,
+    BifurcationCurve as BifurcationCurve,
+    SpecialPoint as SpecialPoint,
+)
 from ._data import (
     load_transmission_error as load_transmission_error,
     TransmissionErrorData as TransmissionErrorData,

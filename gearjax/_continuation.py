@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, Float
+from ._grazing import BACK_FLANK, SEPARATION, locate_grazing, orbit_minimum
 from ._integrate import check_count
 from ._models._base import AbstractGearModel, checked_model
 from ._options import IntegrationOptions, merge_options
@@ -61,6 +62,9 @@ __all__ = ["BifurcationPoint", "Branch", "continuation", "switch_branch"]
 FOLD = "fold"
 PERIOD_DOUBLING = "period_doubling"
 BRANCH_POINT = "branch_point"
+GRAZING_SEPARATION = "grazing_separation"
+GRAZING_BACK_FLANK = "grazing_back_flank"
+_GRAZING_KINDS = {SEPARATION: GRAZING_SEPARATION, BACK_FLANK: GRAZING_BACK_FLANK}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,22 +74,28 @@ class BifurcationPoint:
     **Fields:**
 
     - `kind`: `"fold"` (a multiplier through +1 with the parameter turning back),
-      `"branch_point"` (a multiplier through +1, the parameter not turning back) or
-      `"period_doubling"` (a real multiplier through -1).
+      `"branch_point"` (a multiplier through +1, the parameter not turning back),
+      `"period_doubling"` (a real multiplier through -1), `"grazing_separation"` (the orbit
+      touches the tooth-separation boundary $h_s = 0$ tangentially: the onset of separation)
+      or `"grazing_back_flank"` (it touches the back-flank boundary $h_b = 0$: the onset of
+      back-flank contact); see `gearjax/_grazing.py`.
     - `param`, `param_value`: the continuation parameter and its located value.
     - `y`: the orbit's state on the section at the bifurcation, shape `(2,)`.
     - `segment_states`: the shooting states there, shape `(m, 2)`.
     - `multipliers`: the Floquet multipliers there (complex, decreasing modulus).
-    - `test_value`: the test function ($\\det(M \\mp I)$) at the located point; it should be
-      near zero.
+    - `test_value`: the test function at the located point, near zero: $\\det(M \\mp I)$, or
+      for a grazing the minimum of the switching function over the orbit's period.
     - `index`: the bifurcation lies between branch points `index` and `index + 1`.
-    - `eigenvector`: real eigenvector of the critical multiplier (unit 2-norm).
+    - `eigenvector`: real eigenvector of the critical multiplier (unit 2-norm); NaN for a
+      grazing.
     - `tangent`: the branch tangent $(Y, \\lambda)$ there.
     - `periods`: the period (in mesh periods) of the orbit that bifurcates.
     - `located`: whether the root solve converged (if not, `param_value` is the best bracket
       estimate).
     - `iterations`: root-solve iterations (each a Newton correction on the branch).
     - `arclength`: its pseudo-arclength along the branch (comparable with `Branch.arclength`).
+    - `time`: for a grazing, the time $t^* \\in [0, pT)$ on the orbit where it touches the
+      boundary; None otherwise.
     """
 
     kind: str
@@ -102,6 +112,7 @@ class BifurcationPoint:
     located: bool
     iterations: int
     arclength: float
+    time: float | None = None
 
     def __repr__(self):
         mu = ", ".join(f"{m.real:+.6f}{m.imag:+.6f}j" for m in self.multipliers)
@@ -126,6 +137,11 @@ class Branch:
     - `tangents`: unit tangents in $z = (Y, \\lambda)$, `(n, 2m + 1)`.
     - `fold_test`, `pd_test`: $\\det(M - I)$ and $\\det(M + I)$, `(n,)`.
     - `residuals`, `newton_iters`: the corrector's final residual and iteration count.
+    - `grazing_tests`: `(n, 2)`, the minimum over each orbit's period of the two switching
+      functions (tooth separation $h_s$, back-flank contact $h_b$): the orbit's clearance from
+      each contact boundary, negative where it crosses it; a sign change is a grazing.
+      None when `locate=False`.
+    - `grazing_times`: `(n, 2)`, the times on the orbit where those minima are attained.
     - `bifurcations`: list of `BifurcationPoint`, in the order met along the branch.
     - `model`: the model (other parameters) of the branch; `periods`, `segments`, `bounds`.
     - `termination`: why the continuation stopped (`"bounds"`, `"max_steps"`, `"min_step"`,
@@ -157,6 +173,8 @@ class Branch:
     termination: str
     options: dict
     provenance: dict | None = None
+    grazing_tests: np.ndarray | None = None
+    grazing_times: np.ndarray | None = None
 
     def __len__(self):
         return int(self.params.shape[0])
@@ -288,6 +306,8 @@ class _Continuer:
         self.max_iter = int(max_corrector_iter)
         n = 2 * m
         self.w2 = np.concatenate([np.full(n, 1.0 / m), [param_weight ** 2]])
+        import optimistix as optx
+        self.graze_solver = optx.GaussNewton(rtol=1e-3 * newton_tol, atol=1e-3 * newton_tol)
 
     def correct(self, z_pred, normal, max_dz):
         corr = _correct(self.model, self.options, jnp.asarray(z_pred, self.dtype),
@@ -299,6 +319,22 @@ class _Continuer:
 
     def norm(self, v):
         return math.sqrt(float(v @ (self.w2 * v)))
+
+    def model_at(self, lam):
+        return with_parameter(self.model, self.param, jnp.asarray(lam, self.dtype))
+
+    def grazing(self, p):
+        """`(minima, times)`: the minimum over the orbit of point `p` of each switching function
+        (separation, back flank) and where it is attained (`_grazing.orbit_minimum`), cached."""
+        if getattr(p, "graze", None) is None:
+            n = 2 * self.m
+            mod = self.model_at(p.z[n])
+            Y = jnp.asarray(p.z[:n].reshape(self.m, 2), self.dtype)
+            out = [orbit_minimum(mod, self.options, Y, self.periods, w)
+                   for w in (SEPARATION, BACK_FLANK)]
+            p.graze = (np.array([float(o.value) for o in out]),
+                       np.array([float(o.time) for o in out]))
+        return p.graze
 
     def tangent(self, corr, border):
         """Unit tangent at `corr`, oriented so that its W-product with `border` is positive."""
@@ -368,6 +404,53 @@ def _locate(ct: _Continuer, kind, test, p0: _Point, p1: _Point, max_iter=60, xto
     ), pt
 
 
+def _locate_grazing(ct: _Continuer, which: int, p0: _Point, p1: _Point):
+    """A grazing between branch points `p0` and `p1`: Newton on the grazing system
+    $[R(Y, \\lambda); h; \\dot h] = 0$ in $(Y, s^*, \\lambda)$ (`_grazing.locate_grazing`) from
+    the linear interpolation of the grazing test; if that fails, Illinois false position on
+    the test along the branch (`_locate`)."""
+    kind = _GRAZING_KINDS[which]
+    n = 2 * ct.m
+    (g0, t0), (g1, t1) = ct.grazing(p0), ct.grazing(p1)
+    a, b = float(g0[which]), float(g1[which])
+    frac = a / (a - b) if a != b else 0.5
+    z = p0.z + frac * (p1.z - p0.z)
+    near = p0 if abs(a) <= abs(b) else p1
+    t_near = float((t0 if near is p0 else t1)[which])
+    s_guess = t_near / (ct.periods * float(ct.model_at(near.z[n]).period))
+    w0 = np.concatenate([z[:n], [s_guess], [z[n]]])
+    sol = locate_grazing(ct.model, ct.options, jnp.asarray(w0, ct.dtype), ct.param,
+                         ct.periods, ct.m, which, ct.tol, ct.max_iter + 8, ct.graze_solver)
+    located = bool(sol.converged)
+    pt = None
+    if located:
+        w = np.asarray(sol.w)
+        e = np.zeros(n + 1)
+        e[n] = 1.0
+        z_loc = np.concatenate([w[:n], [w[n + 1]]])
+        corr, ok = ct.correct(z_loc, e, max(ct.norm(p1.z - p0.z), 1e-6))
+        if ok and min(p0.z[n], p1.z[n]) - 1e-9 <= float(corr.z[n]) <= max(p0.z[n], p1.z[n]) \
+                + 1e-9:
+            tau = ct.tangent(corr, p0.tangent)
+            pt = _Point(corr, tau, p0.s + float((ct.w2 * p0.tangent) @ (np.asarray(corr.z)
+                                                                            - p0.z)))
+            iterations = int(sol.n_iter)
+    if pt is None:
+        def test(q, tau):
+            del tau
+            return float(ct.grazing(q)[0][which])
+
+        bp, pt = _locate(ct, kind, test, p0, p1)
+        located, iterations = bp.located, bp.iterations
+    g, t = ct.grazing(pt)
+    return BifurcationPoint(
+        kind=kind, param=ct.param, param_value=float(pt.z[n]), y=pt.z[:2].copy(),
+        segment_states=pt.z[:n].reshape(ct.m, 2).copy(), multipliers=pt.mu,
+        test_value=float(g[which]), index=-1, eigenvector=np.full(2, np.nan),
+        tangent=pt.tangent, periods=ct.periods, located=located, iterations=iterations,
+        arclength=float(pt.s), time=float(t[which]))
+
+
 def _fold_test(p, tau):
     del tau
     return p.fold
@@ -423,13 +506,20 @@ def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max
         if locate:
             fold_change = (p.fold > 0) != (q.fold > 0)
             turn = (p.tangent[n] > 0) != (q.tangent[n] > 0)
+            found = []
             if fold_change:
                 kind = FOLD if turn else BRANCH_POINT
                 bp, _ = _locate(ct, kind, _fold_test, p, q)
-                bifs.append(dataclasses.replace(bp, index=len(points) - 1))
+                found.append(dataclasses.replace(bp, index=len(points) - 1))
             if (p.pd > 0) != (q.pd > 0):
                 bp, _ = _locate(ct, PERIOD_DOUBLING, _pd_test, p, q)
-                bifs.append(dataclasses.replace(bp, index=len(points) - 1))
+                found.append(dataclasses.replace(bp, index=len(points) - 1))
+            (gp, _), (gq, _) = ct.grazing(p), ct.grazing(q)
+            for which in (SEPARATION, BACK_FLANK):
+                if (gp[which] > 0) != (gq[which] > 0):
+                    bp = _locate_grazing(ct, which, p, q)
+                    found.append(dataclasses.replace(bp, index=len(points) - 1))
+            bifs.extend(sorted(found, key=lambda b: b.arclength))
         points.append(q)
         bar.update(1)
         bar.set_postfix_str(f"{ct.param} = {float(q.z[n]):.6g}", refresh=False)
@@ -451,6 +541,7 @@ def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max
 
 def _to_branch(ct, points, bifs, bounds, termination, options, entry="continuation"):
     n = 2 * ct.m
+    locate = options.get("locate", True)
     Z = np.stack([p.z for p in points])
     mu = np.stack([p.mu for p in points])
     return Branch(
@@ -466,6 +557,8 @@ def _to_branch(ct, points, bifs, bounds, termination, options, entry="continuati
         pd_test=np.array([p.pd for p in points]),
         residuals=np.array([p.residual for p in points]),
         newton_iters=np.array([p.n_iter for p in points]),
+        grazing_tests=np.stack([ct.grazing(p)[0] for p in points]) if locate else None,
+        grazing_times=np.stack([ct.grazing(p)[1] for p in points]) if locate else None,
         bifurcations=bifs,
         model=ct.model,
         periods=ct.periods,

@@ -1,13 +1,67 @@
 r"""Two-parameter continuation of bifurcations of periodic orbits: fold, period doubling, grazing.
 
-(Skeleton: the result types. The algorithm follows.)
+A fold, period doubling or grazing point located on a branch of period-$p$ orbits
+(`gearjax.continuation`, parameter $\lambda_1$) is a codimension-one bifurcation: with a second
+model field $\lambda_2$ free it lies on a curve in the $(\lambda_1, \lambda_2)$ plane. The curve
+is continued by pseudo-arclength on an *extended system* $F(u) = 0$, $u = (Y, [s^*], \lambda_1,
+\lambda_2)$, with one more unknown than equations:
+
+- **fold** ($\mu = +1$) and **period doubling** ($\mu = -1$): $F = [R(Y; \lambda);\ \sigma]$,
+  $R$ the multiple-shooting residual (`_shooting.py`) and $\sigma$ the *minimally augmented*
+  test function of MatCont/BifurcationKit: with $A$ the shooting Jacobian $\partial R/\partial Y$
+  (for the period doubling, the same block matrix with the wrap-around block $+I$ instead of
+  $-I$, whose determinant is $\pm\det(M + I)$), $\sigma$ solves the bordered system
+  $\begin{pmatrix} A & b\\ c^\top & 0\end{pmatrix}\begin{pmatrix} v\\ \sigma\end{pmatrix}
+  = \begin{pmatrix} 0\\ 1\end{pmatrix}$, which is zero exactly where $A$ is singular. The
+  border vectors $b, c$ are the left and right singular vectors of $A$'s smallest singular value
+  at the last accepted point (updated along the curve). $F$'s Jacobian needs the derivatives of
+  the monodromy matrix: forward-mode AD over forward-mode AD through the exact flow.
+- **grazing** (`"grazing_separation"`, `"grazing_back_flank"`): the phase $s^* = t^*/(pT)$ of the
+  touching point is an unknown and $F = [R;\ h(t^*, y(t^*));\ \dot h(t^*)]$
+  (`gearjax/_grazing.py`); first derivatives only.
+
+The corrector is Newton's method through optimistix (`optimistix.root_find`, on $F$ plus the
+pseudo-arclength condition), the tangent the bordered null vector of $\partial F/\partial u$,
+and the step adapts as in `gearjax.continuation`.
+
+**Codimension-two points** are found by test functions along the curve, each located by
+Illinois false position in the arclength with every trial point corrected onto the curve:
+
+- *cusp* (on a fold curve, where two fold curves meet): the curve's direction in the parameter
+  plane reverses. On a fold curve the parameter part of the tangent is confined to one line
+  ($w^\top R_{\lambda_1}\lambda_1' + w^\top R_{\lambda_2}\lambda_2' = 0$, $w$ the left null
+  vector), so both components vanish together at the cusp; the test is
+  $\tau_\lambda \cdot \tau_\lambda^{\mathrm{prev}}$.
+- *fold-flip* (a multiplier at +1 and another at -1): $\det(M + I)$ changes sign on a fold
+  curve, $\det(M - I)$ on a period-doubling curve.
+- *crossings* with a grazing curve (on a fold or period-doubling curve, the minimum of a
+  switching function over the orbit changes sign), and on a grazing curve with a fold or
+  period-doubling curve ($\det(M \mp I)$ changes sign) or with the other grazing.
+
+A curve stops on reaching either parameter's bounds, landing exactly on the bound.
 """
 
 import dataclasses
+import math
 
+import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ._models._base import AbstractGearModel
+from ._grazing import (
+    BACK_FLANK,
+    SEPARATION,
+    grazing_system,
+    orbit_minimum,
+    replace_fields,
+    shooting_residual,
+)
+from ._models._base import AbstractGearModel, checked_model
+from ._options import IntegrationOptions, merge_options
+from ._provenance import provenance
+from ._shooting import ConvergenceError, floquet_multipliers, linearise, monodromy_from_blocks
+from ._status import Status, status_message
 
 __all__ = ["BifurcationCurve", "SpecialPoint", "bifurcation_curve"]
 
@@ -103,6 +157,497 @@ class BifurcationCurve:
         return [p for p in self.special_points if p.kind == kind]
 
 
-def bifurcation_curve(branch, point, param, *, bounds, step=0.01, **kwargs):
-    """Continue a located bifurcation of `branch` in a second parameter `param` (to come)."""
-    raise NotImplementedError("bifurcation_curve: under construction")
+
+
+# ---------------------------------------------------------------------------------------------
+# The extended systems (pure JAX)
+
+_GRAZING_WHICH = {GRAZING_SEPARATION: SEPARATION, GRAZING_BACK_FLANK: BACK_FLANK}
+
+
+def _n_extra(kind):
+    return 1 if kind in _GRAZING_WHICH else 0
+
+
+def _test_matrix(jac_y, m, kind):
+    """The shooting Jacobian (fold) or its antiperiodic variant (period doubling)."""
+    if kind == PERIOD_DOUBLING:
+        wrap = jnp.zeros((m, m), jac_y.dtype).at[m - 1, 0].set(2.0)
+        return jac_y + jnp.kron(wrap, jnp.eye(2, dtype=jac_y.dtype))
+    return jac_y
+
+
+def _bordered(A, b, c):
+    """$\\sigma$ and $v$ of the bordered system $[A\\ b; c^\\top\\ 0](v, \\sigma) = (0, 1)$."""
+    n = A.shape[0]
+    top = jnp.concatenate([A, b[:, None]], axis=1)
+    bottom = jnp.concatenate([c, jnp.zeros((1,), A.dtype)])[None]
+    rhs = jnp.zeros((n + 1,), A.dtype).at[n].set(1.0)
+    sol = jnp.linalg.solve(jnp.concatenate([top, bottom], axis=0), rhs)
+    return sol[n], sol[:n]
+
+
+def _system(model, options, u, border, kind: str, names: tuple, periods: int, m: int):
+    """$F(u)$ of the curve's extended system and the worst flow status."""
+    n = 2 * m
+    if kind in _GRAZING_WHICH:
+        w = u
+        return grazing_system(model, options, w, names, periods, m, _GRAZING_WHICH[kind])
+    Y = u[:n].reshape(m, 2)
+    mod = replace_fields(model, names, u[n:])
+    lin = linearise(mod, options, Y, periods)
+    sigma, _ = _bordered(_test_matrix(lin.jac_y, m, kind), border[0], border[1])
+    return jnp.concatenate([lin.residual, sigma[None]]), lin.status
+
+
+class _CurveCorrection(eqx.Module):
+    u: jax.Array
+    jac: jax.Array  # dF/du at u
+    blocks: jax.Array  # segment transition matrices at u
+    test_matrix: jax.Array  # A (fold) / antiperiodic A (period doubling) at u
+    residual: jax.Array
+    n_iter: jax.Array
+    converged: jax.Array
+    status: jax.Array
+
+
+@eqx.filter_jit
+def _correct(model, options, u_pred, normal, border, tol, max_du, kind: str, names: tuple,
+             periods: int, m: int, max_iter: int, solver):
+    """Newton (optimistix) on $[F(u);\\ n^\\top(u - u_{pred})] = 0$ from $u_{pred}$."""
+    import optimistix as optx
+
+    def G(u, _):
+        F, _st = _system(model, options, u, border, kind, names, periods, m)
+        return jnp.concatenate([F, jnp.dot(normal, u - u_pred)[None]])
+
+    sol = optx.root_find(G, solver, u_pred, max_steps=max_iter, throw=False,
+                         options={"jac": "fwd"})
+    u = sol.value
+
+    def F_only(uu):
+        F, st = _system(model, options, uu, border, kind, names, periods, m)
+        return F, st
+
+    jac, (F, status) = jax.jacfwd(lambda uu: (lambda r: (r[0], r))(F_only(uu)),
+                                  has_aux=True)(u)
+    n = 2 * m
+    mod = replace_fields(model, names, u[n + _n_extra(kind):])
+    lin = linearise(mod, options, u[:n].reshape(m, 2), periods)
+    A = _test_matrix(lin.jac_y, m, kind) if kind not in _GRAZING_WHICH else lin.jac_y
+    g = jnp.dot(normal, u - u_pred)
+    res = jnp.linalg.norm(F)
+    status = jnp.maximum(status, lin.status)
+    ok = ((status == Status.SUCCESS) & jnp.all(jnp.isfinite(u)) & jnp.isfinite(res)
+          & (res <= tol * (1 + jnp.max(jnp.abs(u[:n])))) & (jnp.abs(g) <= tol)
+          & (jnp.linalg.norm(u - u_pred) <= max_du))
+    return _CurveCorrection(u, jac, lin.blocks, A, res, sol.stats["num_steps"], ok, status)
+
+
+# ---------------------------------------------------------------------------------------------
+# Host side: points, tangents, test functions
+
+
+class _CurvePoint:
+    """One accepted point of a curve (numpy)."""
+
+    def __init__(self, corr: _CurveCorrection, tangent, s, m):
+        self.u = np.asarray(corr.u)
+        self.jac = np.asarray(corr.jac)
+        self.blocks = np.asarray(corr.blocks)
+        self.A = np.asarray(corr.test_matrix)
+        self.residual = float(corr.residual)
+        self.n_iter = int(corr.n_iter)
+        self.M = np.asarray(monodromy_from_blocks(jnp.asarray(self.blocks)))
+        self.mu = np.asarray(floquet_multipliers(jnp.asarray(self.M)))
+        eye = np.eye(self.M.shape[0])
+        self.fold = float(np.linalg.det(self.M - eye))
+        self.pd = float(np.linalg.det(self.M + eye))
+        self.tangent = tangent
+        self.s = s
+        self.graze = None
+
+
+class _Tracer:
+    """The static settings of one curve and the jitted corrector's arguments."""
+
+    def __init__(self, model, kind, names, periods, m, options, tol, max_iter, weights,
+                 solver):
+        self.model = model
+        self.kind = kind
+        self.names = tuple(names)
+        self.periods = periods
+        self.m = m
+        self.options = options.for_span(periods / m)
+        self.dtype = jnp.result_type(model.nu)
+        self.tol = jnp.asarray(tol, self.dtype)
+        self.max_iter = int(max_iter)
+        self.solver = solver
+        n = 2 * m
+        self.k = _n_extra(kind)
+        self.n = n
+        self.w2 = np.concatenate([np.full(n, 1.0 / m), np.ones(self.k),
+                                  np.asarray(weights, float) ** 2])
+        self.border = (np.zeros(n), np.zeros(n))
+
+    def lam(self, u):
+        return u[self.n + self.k:]
+
+    def set_border(self, A):
+        """Border vectors from the smallest singular value of `A` (fold, period doubling)."""
+        if self.kind in _GRAZING_WHICH:
+            return
+        U, _, Vt = np.linalg.svd(A)
+        self.border = (U[:, -1].copy(), Vt[-1].copy())
+
+    def correct(self, u_pred, normal, max_du):
+        corr = _correct(self.model, self.options, jnp.asarray(u_pred, self.dtype),
+                        jnp.asarray(normal, self.dtype),
+                        tuple(jnp.asarray(b, self.dtype) for b in self.border), self.tol,
+                        jnp.asarray(max_du, self.dtype), self.kind, self.names, self.periods,
+                        self.m, self.max_iter, self.solver)
+        return corr, bool(corr.converged)
+
+    def norm(self, v):
+        return math.sqrt(float(v @ (self.w2 * v)))
+
+    def tangent(self, jac, border):
+        A = np.concatenate([np.asarray(jac), (self.w2 * border)[None]], axis=0)
+        rhs = np.zeros(A.shape[0])
+        rhs[-1] = 1.0
+        t = np.linalg.solve(A, rhs)
+        return t / self.norm(t)
+
+    def grazing(self, p):
+        """Minimum over the orbit of each switching function (cached on `p`)."""
+        if p.graze is None:
+            mod = replace_fields(self.model, self.names,
+                                 jnp.asarray(self.lam(p.u), self.dtype))
+            Y = jnp.asarray(p.u[:self.n].reshape(self.m, 2), self.dtype)
+            out = [orbit_minimum(mod, self.options, Y, self.periods, w)
+                   for w in (SEPARATION, BACK_FLANK)]
+            p.graze = np.array([float(o.value) for o in out])
+        return p.graze
+
+
+def _tests(tr: _Tracer):
+    """The codimension-two test functions of a curve of kind `tr.kind`: a list of
+    `(special kind, crossed kind, test(point, reference point))`."""
+
+    def cusp(p, ref):
+        return float(tr.lam(p.tangent) @ tr.lam(ref.tangent))
+
+    def fold(p, ref):
+        return p.fold
+
+    def pd(p, ref):
+        return p.pd
+
+    def graze(which):
+        return lambda p, ref: float(tr.grazing(p)[which])
+
+    kind = tr.kind
+    out = []
+    if kind == FOLD:
+        out += [(CUSP, None, cusp), (FOLD_FLIP, None, pd)]
+    elif kind == PERIOD_DOUBLING:
+        out += [(FOLD_FLIP, None, fold)]
+    else:
+        out += [(CROSSING, FOLD, fold), (CROSSING, PERIOD_DOUBLING, pd)]
+    for which, name in ((SEPARATION, GRAZING_SEPARATION), (BACK_FLANK, GRAZING_BACK_FLANK)):
+        if name != kind:
+            out.append((CROSSING, name, graze(which)))
+    return out
+
+
+def _locate(tr: _Tracer, test, p0: _CurvePoint, p1: _CurvePoint, max_iter=40, xtol=1e-10):
+    """Root of `test` along the curve between `p0` and `p1` (Illinois false position in the
+    arclength; every trial point corrected onto the curve on `p0`'s tangent hyperplane)."""
+    tau = p0.tangent
+    normal = tr.w2 * tau
+    s_end = float(normal @ (p1.u - p0.u))
+    a, fa = 0.0, test(p0, p0)
+    b, fb = s_end, test(p1, p0)
+    best = (p1, fb) if abs(fb) < abs(fa) else (p0, fa)
+    located = False
+    for _ in range(max_iter):
+        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < c < max(a, b)):
+            c = 0.5 * (a + b)
+        corr, ok = tr.correct(p0.u + c * tau, normal, max(abs(s_end), 1e-6))
+        if not ok:
+            c = 0.5 * (a + b)
+            corr, ok = tr.correct(p0.u + c * tau, normal, max(abs(s_end), 1e-6))
+            if not ok:
+                break
+        pc = _CurvePoint(corr, tr.tangent(corr.jac, tau), p0.s + c, tr.m)
+        fc = test(pc, p0)
+        if abs(fc) <= abs(best[1]):
+            best = (pc, fc)
+        if fc == 0.0:
+            located = True
+            break
+        if (fc > 0) != (fb > 0):
+            a, fa = b, fb
+        else:
+            fa = fa / 2
+        b, fb = c, fc
+        if abs(b - a) <= xtol * (1 + abs(s_end)):
+            located = True
+            break
+    return best[0], best[1], located
+
+
+def _special(tr, kind, crossed, test, p0, p1, index):
+    pt, val, located = _locate(tr, test, p0, p1)
+    lam = tr.lam(pt.u)
+    return SpecialPoint(kind=kind, crossed=crossed,
+                        values={nm: float(v) for nm, v in zip(tr.names, lam)},
+                        y=pt.u[:2].copy(), segment_states=pt.u[:tr.n].reshape(tr.m, 2).copy(),
+                        multipliers=pt.mu, test_value=float(val), index=index,
+                        arclength=float(pt.s), located=located)
+
+
+def _run(tr: _Tracer, p_start, bounds, step, max_steps, min_step, max_step, locate, progress,
+         cos_min=0.9, growth=1.5):
+    """The predictor-corrector loop along the curve (cf. `_continuation._run`)."""
+    from ._progress import progress_bar as tqdm
+
+    points = [p_start]
+    specials = []
+    tests = _tests(tr) if locate else []
+    bar = tqdm(total=max_steps, initial=1, desc=f"{tr.kind} curve", unit="point",
+               disable=not progress)
+    h = step
+    termination = "max_steps"
+    lo = np.array([b[0] for b in bounds])
+    hi = np.array([b[1] for b in bounds])
+    j0 = tr.n + tr.k
+    while len(points) < max_steps:
+        p = points[-1]
+        tau = p.tangent
+        corr, ok = tr.correct(p.u + h * tau, tr.w2 * tau, max(h, 10 * min_step))
+        if ok:
+            t_new = tr.tangent(corr.jac, tau)
+            ok = float(t_new @ (tr.w2 * tau)) >= cos_min or h <= min_step
+        if not ok:
+            if h <= min_step:
+                termination = "min_step"
+                break
+            h = max(h / 2, min_step)
+            continue
+        lam = tr.lam(np.asarray(corr.u))
+        out = (lam < lo) | (lam > hi)
+        if np.any(out):
+            # Land exactly on the first bound crossed (hyperplane lambda_j = bound) and stop.
+            lam0 = tr.lam(p.u)
+            bound = np.where(lam > hi, hi, lo)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                fr = np.where(out, (bound - lam0) / (lam - lam0), np.inf)
+            j = int(np.argmin(fr))
+            u_pred = p.u + float(fr[j]) * (np.asarray(corr.u) - p.u)
+            e = np.zeros_like(p.u)
+            e[j0 + j] = 1.0
+            u_pred[j0 + j] = bound[j]
+            corr_b, ok_b = tr.correct(u_pred, e, max(h, 10 * min_step))
+            termination = "bounds"
+            if not ok_b:
+                break
+            corr, t_new = corr_b, tr.tangent(corr_b.jac, tau)
+        q = _CurvePoint(corr, t_new, p.s + float((tr.w2 * tau) @ (np.asarray(corr.u) - p.u)),
+                        tr.m)
+        found = []
+        for kind, crossed, test in tests:
+            if (test(p, p) > 0) != (test(q, p) > 0):
+                found.append(_special(tr, kind, crossed, test, p, q, len(points) - 1))
+        specials.extend(sorted(found, key=lambda sp: sp.arclength))
+        points.append(q)
+        tr.set_border(q.A)
+        bar.update(1)
+        bar.set_postfix_str(", ".join(f"{nm} = {v:.6g}" for nm, v in zip(tr.names, tr.lam(q.u))),
+                            refresh=False)
+        if termination == "bounds":
+            break
+        if len(points) > 3 and tr.norm(q.u - points[0].u) < 0.5 * h and \
+                float(q.tangent @ (tr.w2 * points[0].tangent)) > 0:
+            termination = "closed"
+            break
+        if q.n_iter <= 3:
+            h = min(h * growth, max_step)
+        elif q.n_iter >= 6:
+            h = max(h / growth, min_step)
+    bar.close()
+    return points, specials, termination
+
+
+@eqx.filter_jit
+def _test_matrix_at(model, options, u, kind: str, names: tuple, periods: int, m: int):
+    n = 2 * m
+    mod = replace_fields(model, names, u[n + _n_extra(kind):])
+    lin = linearise(mod, options, u[:n].reshape(m, 2), periods)
+    return _test_matrix(lin.jac_y, m, kind), lin.status
+
+
+def _check_bounds(name, bounds, value, model):
+    try:
+        lo, hi = (float(b) for b in bounds)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"bounds for {name} = {bounds!r} must be a pair (low, high) of "
+                         "numbers") from e
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        raise ValueError(f"bounds for {name} = {bounds!r} are out of range; allowed: finite "
+                         "low < high")
+    dtype = jnp.result_type(getattr(model, name))
+    for end in (lo, hi):
+        try:
+            checked_model(replace_fields(model, (name,), (jnp.asarray(end, dtype),)))
+        except ValueError as e:
+            raise ValueError(f"bounds for {name} = ({lo!r}, {hi!r}) reach outside its allowed "
+                             f"range: {e}") from None
+    if not lo <= value <= hi:
+        raise ValueError(f"the starting value {name} = {value!r} lies outside its bounds "
+                         f"({lo}, {hi})")
+    return lo, hi
+
+
+def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
+                      max_steps: int = 200, min_step: float = 1e-6,
+                      max_step: float | None = None, direction: int = +1,
+                      branch_bounds=None, param_weights=(1.0, 1.0),
+                      options: IntegrationOptions | None = None, rtol=None, atol=None,
+                      solver=None, newton_tol: float | None = None,
+                      max_corrector_iter: int = 12, root_finder=None, locate: bool = True,
+                      progress: bool = True) -> BifurcationCurve:
+    r"""Continue a fold, period doubling or grazing of `branch` in a second model field `param`.
+
+    The located bifurcation `point` of `branch` (a one-parameter branch from
+    `gearjax.continuation`, parameter $\lambda_1$ = `branch.param`) is followed in the plane
+    $(\lambda_1, \lambda_2)$, $\lambda_2$ = `param`, by pseudo-arclength continuation of its
+    defining system (see the module documentation): the orbit's multiple-shooting equations plus
+    a multiplier at +1 (fold), at -1 (period doubling), or the grazing condition with its time on
+    the orbit. Jacobians come from forward-mode AD through the exact flow; the orbit keeps the
+    branch's shooting segments (use several for unstable orbits). Codimension-two points met on
+    the way (cusps, fold-flip points, crossings with the other kinds of curve) are located and
+    returned in `special_points`.
+
+    **Arguments:**
+
+    - `branch`: a `Branch` from `continuation` or `switch_branch`.
+    - `point`: an index into `branch.bifurcations`, or a `BifurcationPoint` of kind `"fold"`,
+      `"period_doubling"`, `"grazing_separation"` or `"grazing_back_flank"`.
+    - `param`: the second parameter, a numeric scalar field of the model other than
+      `branch.param`; its starting value is the branch model's.
+    - `bounds`: `(low, high)` for `param`; the curve stops on reaching it (landing exactly on
+      it), or on reaching `branch_bounds` for the first parameter (default: `branch.bounds`).
+    - `step`, `max_steps`, `min_step`, `max_step`, `direction`: as in `continuation`
+      (`direction = +1` starts towards increasing `param`).
+    - `param_weights`: weights of the two parameters in the arclength metric (the state part
+      has weight $1/m$ per component, the grazing phase weight 1).
+    - `options`, `rtol`, `atol`, `solver`: the integration options (default: the branch's).
+    - `newton_tol`: corrector tolerance (default: the branch's).
+    - `max_corrector_iter`: Newton iterations per correction.
+    - `root_finder`: an optimistix root finder or least-squares solver for the corrector
+      (default: `optimistix.GaussNewton` at `newton_tol / 1000`, i.e. Newton's method; the
+      Jacobian is forward-mode AD); convergence is judged by the residual, as in
+      `continuation`.
+    - `locate`: locate codimension-two points.
+    - `progress`: show a progress bar.
+
+    **Returns:** a `BifurcationCurve`.
+    """
+    import optimistix as optx
+
+    from ._continuation import BifurcationPoint, Branch, _check_param, _check_steps
+
+    if not isinstance(branch, Branch):
+        raise ValueError(f"branch must be a Branch (from continuation), got "
+                         f"{type(branch).__name__}")
+    bp = branch.bifurcations[point] if isinstance(point, (int, np.integer)) else point
+    if not isinstance(bp, BifurcationPoint) or bp.kind not in CURVE_KINDS:
+        raise ValueError(f"point = {getattr(bp, 'kind', bp)!r} cannot be continued; allowed: a "
+                         f"BifurcationPoint (or its index in branch.bifurcations) of kind "
+                         f"{', '.join(map(repr, CURVE_KINDS))}")
+    model = checked_model(branch.model)
+    _check_param(model, param)
+    if param == branch.param:
+        raise ValueError(f"param = {param!r} is the branch's own parameter; allowed: another "
+                         "numeric field")
+    if direction not in (1, -1):
+        raise ValueError(f"direction = {direction!r}; allowed: +1 or -1")
+    try:
+        weights = tuple(float(w) for w in param_weights)
+    except (TypeError, ValueError):
+        weights = ()
+    if len(weights) != 2 or not all(np.isfinite(w) and w > 0 for w in weights):
+        raise ValueError(f"param_weights = {param_weights!r}; allowed: two positive numbers")
+    max_step = _check_steps(step, max_steps, min_step, max_step)
+    integration = merge_options(branch.options["integration"] if options is None else options,
+                                solver=solver, rtol=rtol, atol=atol)
+    tol = branch.options["newton_tol"] if newton_tol is None else newton_tol
+    if not (isinstance(tol, (int, float)) and 0 < tol < 1):
+        raise ValueError(f"newton_tol = {tol!r} is out of range; allowed: 0 < newton_tol < 1")
+    if root_finder is None:
+        root_finder = optx.GaussNewton(rtol=1e-3 * tol, atol=1e-3 * tol)
+    elif not isinstance(root_finder, (optx.AbstractRootFinder, optx.AbstractLeastSquaresSolver,
+                                      optx.AbstractMinimiser)):
+        raise ValueError(f"root_finder = {root_finder!r}; allowed: an optimistix root finder, "
+                         "least-squares solver or minimiser")
+    names = (branch.param, param)
+    lam2 = float(getattr(model, param))
+    b1 = branch.bounds if branch_bounds is None else branch_bounds
+    all_bounds = (_check_bounds(branch.param, b1, bp.param_value, model),
+                  _check_bounds(param, bounds, lam2, model))
+    kind = bp.kind
+    m, periods = branch.segments, branch.periods
+    tr = _Tracer(model, kind, names, periods, m, integration, tol, max_corrector_iter,
+                 weights, root_finder)
+    extra = []
+    if kind in _GRAZING_WHICH:
+        nu = bp.param_value if branch.param == "nu" else float(model.nu)
+        extra = [bp.time / (periods * 2 * np.pi / nu)]
+    u0 = np.concatenate([np.asarray(bp.segment_states, float).reshape(-1), extra,
+                         [bp.param_value, lam2]])
+    A0, st = _test_matrix_at(model, tr.options, jnp.asarray(u0, tr.dtype), kind, names,
+                             periods, m)
+    if int(st) != Status.SUCCESS:
+        raise ConvergenceError("bifurcation_curve: the orbit at the starting point could not be "
+                               "integrated: " + status_message(st))
+    tr.set_border(np.asarray(A0))
+    e = np.zeros_like(u0)
+    e[-1] = 1.0
+    corr, ok = tr.correct(u0, e, 1e3 * (1 + np.max(np.abs(u0))))
+    if not ok:
+        why = ("integration failed: " + status_message(corr.status)
+               if int(corr.status) != Status.SUCCESS else
+               f"Newton did not converge (residual {float(corr.residual):.2e})")
+        raise ConvergenceError(f"bifurcation_curve: could not correct the starting {kind} point "
+                               f"at {branch.param} = {bp.param_value}, {param} = {lam2}: {why}")
+    p0 = _CurvePoint(corr, tr.tangent(corr.jac, e) * direction, 0.0, m)
+    tr.set_border(p0.A)
+    points, specials, termination = _run(tr, p0, all_bounds, step, max_steps, min_step,
+                                         max_step, locate, progress)
+    U = np.stack([p.u for p in points])
+    n = tr.n
+    mu = np.stack([p.mu for p in points])
+    values = {nm: U[:, n + tr.k + i].copy() for i, nm in enumerate(names)}
+    grazing_times = None
+    if tr.k:
+        spans = periods * 2 * np.pi / (values["nu"] if "nu" in values else
+                                       float(model.nu) * np.ones(len(points)))
+        grazing_times = (U[:, n] - np.floor(U[:, n])) * spans
+    settings = dict(point=dict(kind=kind, index=int(bp.index), param_value=bp.param_value),
+                    step=step, max_steps=max_steps, min_step=min_step, max_step=max_step,
+                    direction=direction, param_weights=weights, newton_tol=tol,
+                    max_corrector_iter=max_corrector_iter, root_finder=repr(root_finder),
+                    locate=locate)
+    return BifurcationCurve(
+        kind=kind, params=names, values=values, states=U[:, :2].copy(),
+        segment_states=U[:, :n].reshape(-1, m, 2), multipliers=mu,
+        stable=np.all(np.abs(mu) < 1, axis=1), grazing_times=grazing_times,
+        arclength=np.array([p.s for p in points]), special_points=specials,
+        termination=termination, model=model, periods=periods, segments=m,
+        bounds=dict(zip(names, all_bounds)),
+        provenance=provenance(model, integration, entry="bifurcation_curve", kind=kind,
+                              params=list(names), bounds={k: list(v) for k, v in
+                                                          zip(names, all_bounds)},
+                              termination=termination, curve=settings))
