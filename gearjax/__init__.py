@@ -53,6 +53,7 @@ from ._models.sato import SatoModel as SatoModel
 from ._options import IntegrationOptions as IntegrationOptions
 from ._physical import SpurGearPair as SpurGearPair
 from ._plot_branch import plot_branch as plot_branch
+from ._plot_curves import plot_bifurcation_curves as plot_bifurcation_curves
 from ._shooting import (
     ConvergenceError as ConvergenceError,
     find_periodic_orbit as find_periodic_orbit,

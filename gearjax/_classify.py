@@ -50,6 +50,7 @@ from ._custom_types import Array, Float, Int
 from ._integrate import check_count
 from ._lyapunov import LyapunovResult
 from ._models._base import AbstractGearModel
+from ._plot_curves import _as_curves, _plane, curve_legend_handles, plot_bifurcation_curves
 from ._status import Status
 from .plot import legend_outside, marker_size, symbol
 
@@ -400,7 +401,8 @@ def _edges(c):
     return np.concatenate([[2 * c[0] - mid[0]], mid, [2 * c[-1] - mid[-1]]])
 
 
-def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, legend=True):
+def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, legend=True,
+                    curves=None):
     r"""Plot a `RegimeMap` as a categorical image (one colour per period and regime).
 
     **Arguments:**
@@ -411,6 +413,11 @@ def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, l
     - `x`, `y`: parameter names for the axes (default: `result.names` in order).
     - `title`: axes title.
     - `legend`: draw a legend of the categories present.
+    - `curves`: optional `BifurcationCurve`s (one or a list) drawn over the map in the map's
+      parameters, with the styles of `plot_bifurcation_curves` (a curve whose parameters are
+      the other way round is drawn swapped); the map's limits are kept (the curves are clipped
+      to it), and the legend lists the map's categories, then the curves' kinds and special
+      points. Needs a 2-D map.
 
     Axis labels are the paper's symbols ($\nu$, $B$, $\zeta$, $\eta$, ...). A full product
     grid is drawn with `pcolormesh`, any other set of points as a scatter plot (markers sized
@@ -433,6 +440,12 @@ def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, l
     for n in (x, y):
         if n is not None and n not in result.params:
             raise ValueError(f"{n!r} is not a parameter of the map; allowed: {names}")
+    if curves is not None:
+        if y is None:
+            raise ValueError(f"curves: a 1-D map (over {x!r} only) has no plane to draw "
+                             "bifurcation curves in; they need a 2-D map")
+        curves = _as_curves(curves)
+        _plane(curves, x, y)
     code = np.asarray(result.code)
     period = np.asarray(result.period)
     # Categories: one per period present, then the transients (by the period they settle on),
@@ -491,9 +504,14 @@ def plot_regime_map(result: RegimeMap, ax=None, *, x=None, y=None, title=None, l
         ax.set_yticks([])
     if title is not None:
         ax.set_title(title)
+    if curves is not None:
+        limits = ax.get_xlim(), ax.get_ylim()
+        plot_bifurcation_curves(curves, ax, x=x, y=y, legend=False)
+        ax.set_xlim(limits[0])
+        ax.set_ylim(limits[1])
     if legend:
         handles = [mpatches.Patch(facecolor=colours[i], label=regime_label(*k),
                                   **(hatch if hatched[i] else {}))
                    for i, k in enumerate(keys)]
-        legend_outside(ax, handles=handles)
+        legend_outside(ax, handles=handles + curve_legend_handles(ax))
     return ax

@@ -101,7 +101,7 @@ def plot_bifurcation(result, param=None, *, component=0, ax=None, s=None, alpha=
 
 
 def plot_map(result, values, x=None, y=None, *, ax=None, label=None, cmap="viridis",
-             center="auto", **pcolor_kw):
+             center="auto", curves=None, **pcolor_kw):
     """2-D map of a per-member scalar over a `gearjax.grid` sweep.
 
     **Arguments:**
@@ -116,16 +116,26 @@ def plot_map(result, values, x=None, y=None, *, ax=None, label=None, cmap="virid
       `"auto"` (default): 0 for a diverging colour map (`DIVERGING_CMAPS`, e.g. `coolwarm`
       for λ₁, so that λ₁ = 0 is white), none for the others; `None`: a linear norm from the
       smallest to the largest value.
+    - `curves`: optional `BifurcationCurve`s (one or a list) drawn over the map in its
+      parameters `x`, `y`, with the styles of `gearjax.plot_bifurcation_curves` (a curve whose
+      parameters are the other way round is drawn swapped); the map's limits are kept (the
+      curves are clipped to it), and a legend of the curves' kinds and special points sits
+      below the axes (not on the right, so that the colour bar stays beside the map).
     - `**pcolor_kw`: passed to `pcolormesh` (`vmin`, `vmax`, `norm`, ...).
 
     **Returns:** the axes. Failed members are left blank.
     """
     import matplotlib.colors as mcolors
 
-    ax = _axes(ax)
     names = list(result.params)
     x = x or names[0]
     y = y or names[1]
+    if curves is not None:
+        from ._plot_curves import _as_curves, _plane
+
+        curves = _as_curves(curves)
+        _plane(curves, x, y)
+    ax = _axes(ax)
     px, py = np.asarray(result.params[x]), np.asarray(result.params[y])
     ux, uy = np.unique(px), np.unique(py)
     grid = np.full((uy.size, ux.size), np.nan)
@@ -152,4 +162,15 @@ def plot_map(result, values, x=None, y=None, *, ax=None, label=None, cmap="virid
     ax.figure.colorbar(mesh, ax=ax, label=label)
     ax.set_xlabel(symbol(x))
     ax.set_ylabel(symbol(y))
+    if curves is not None:
+        from ._plot_curves import _curves_legend, plot_bifurcation_curves
+
+        limits = ax.get_xlim(), ax.get_ylim()
+        plot_bifurcation_curves(curves, ax, x=x, y=y, legend=False)
+        ax.set_xlim(limits[0])
+        ax.set_ylim(limits[1])
+        # Below the axes, so that the colour bar stays beside the map it explains.
+        inches = ax.get_position().width * ax.figure.get_figwidth()
+        _curves_legend(ax, loc="upper center", bbox_to_anchor=(0.5, -0.1),
+                       ncol=int(np.clip(inches // 2.2, 1, 4)), fontsize=8)
     return ax

@@ -7,6 +7,7 @@ The results drawn here are small stand-ins with the attributes the plotting func
 keep the PNGs for a look.
 """
 
+import functools
 import os
 import re
 import types
@@ -19,6 +20,7 @@ import pytest
 import gearjax as gj
 import gearjax.plot
 from gearjax._classify import Regime, RegimeMap, plot_regime_map
+from gearjax._curves import BifurcationCurve, SpecialPoint
 from gearjax._fit import _fit_figure
 from gearjax._paper import SATO_CASES, _plot_case
 
@@ -279,3 +281,241 @@ def test_regime_map_draws_transients_hatched_in_their_period_colour():
     mesh, hatch = ax.collections
     assert len(hatch.get_paths()) == 2 and hatch.get_hatch() == "////"
     _check_symbols(ax.figure)
+
+
+# -- two-parameter bifurcation curves --------------------------------------------------------
+
+_CURVE_LABELS = ["LP: fold", "PD: period doubling", "GS: grazing, tooth separation",
+                 "GB: grazing, back flank"]
+
+
+@functools.cache
+def _model():
+    return gj.SatoModel(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)
+
+
+def _special(kind, values, crossed=None, located=True):
+    return SpecialPoint(kind, crossed, values, np.zeros(2), np.zeros((1, 2)),
+                                   np.zeros(2, complex), 0.0, 3, 0.0, located)
+
+
+def _curve(kind, params, first, second, stable=None, special=()):
+    n = len(first)
+    stable = np.ones(n, bool) if stable is None else np.asarray(stable)
+    return BifurcationCurve(
+        kind, params, {params[0]: np.asarray(first, float), params[1]: np.asarray(second, float)},
+        np.zeros((n, 2)), np.zeros((n, 1, 2)), np.zeros((n, 2), complex), stable, None,
+        np.linspace(0.0, 1.0, n), list(special), "bounds", _model(), 1, 1, {})
+
+
+def _curves():
+    """A fold curve (unstable past its 7th point, with a cusp), a period-doubling curve
+    continued in (B, ν), i.e. the other way round (a fold-flip point, a crossing with the
+    grazing curve), a tooth-separation grazing curve (the same crossing) and a back-flank one."""
+    t = np.linspace(0.0, 1.0, 10)
+    nu = 1.0 + 2.0 * t
+    fold = _curve("fold", ("nu", "B"), nu, 0.5 + 3.0 * (t - 0.5) ** 2, t < 0.7,
+                  [_special("cusp", {"nu": 2.0, "B": 0.5})])
+    pd = _curve("period_doubling", ("B", "nu"), 0.5 + 3.5 * t, 1.2 + 1.5 * t, None,
+                [_special("fold_flip", {"B": 1.9, "nu": 1.8}),
+                 _special("crossing", {"B": 3.0, "nu": 2.5}, crossed="grazing_separation")])
+    gs = _curve("grazing_separation", ("nu", "B"), nu, 5.5 - nu,
+                special=[_special("crossing", {"nu": 2.5, "B": 3.0},
+                                  crossed="period_doubling", located=False)])
+    gb = _curve("grazing_back_flank", ("nu", "B"), nu, np.full(10, 3.8))
+    return fold, pd, gs, gb
+
+
+def _curve_lines(ax, kind):
+    return [line for line in ax.get_lines()
+            if str(line.get_gid()).startswith(f"gearjax.plot_bifurcation_curves:curve:{kind}:")]
+
+
+def _legend_labels(ax):
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_bifurcation_curves_one_style_and_one_legend_entry_per_kind():
+    fold, pd, gs, gb = _curves()
+    second_fold = _curve("fold", ("nu", "B"), [1.0, 2.0, 3.0], [2.0, 2.2, 2.1])
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    gj.plot_bifurcation_curves([fold, pd, gs, gb, second_fold], ax=ax)
+    _save(fig, "bifurcation_curves")
+    assert ax.get_xlabel() == "ν" and ax.get_ylabel() == "B"
+    _check_symbols(fig)
+    styles = {}
+    for kind in ("fold", "period_doubling", "grazing_separation", "grazing_back_flank"):
+        full = [line for line in _curve_lines(ax, kind) if line.get_gid().endswith(":full")]
+        assert full, kind
+        assert {line.get_linestyle() for line in full} == {full[0].get_linestyle()}
+        assert all(mcolors.to_hex(line.get_color()) == "#000000" for line in full)
+        # A white halo under each line.
+        assert all(any(getattr(e, "_gc", {}).get("foreground") == "white"
+                       for e in line.get_path_effects()) for line in full)
+        styles[kind] = full[0].get_linestyle()
+    assert styles == {"fold": "-", "period_doubling": "--", "grazing_separation": ":",
+                      "grazing_back_flank": "-."}
+    # One entry per kind (two fold curves, one "LP" entry), in the same style as the lines.
+    labels = _legend_labels(ax)
+    assert labels == _CURVE_LABELS + ["orbit unstable", "CP: cusp", "LPPD: fold–flip",
+                                      "crossing"]
+    handles = dict(zip(labels, ax.get_legend().legend_handles))
+    for label, kind in zip(_CURVE_LABELS, styles):
+        assert handles[label].get_linestyle() == styles[kind]
+    fig.canvas.draw()
+    assert ax.get_legend().get_window_extent().x0 >= ax.get_window_extent().x1
+    # A second call on the same axes: still one entry per kind.
+    gj.plot_bifurcation_curves(_curve("period_doubling", ("nu", "B"), [1.0, 3.0], [1.0, 1.5]),
+                               ax=ax)
+    assert _legend_labels(ax) == labels
+
+
+def test_bifurcation_curves_unstable_parts_are_thinner_and_grey():
+    fold = _curves()[0]  # stable on points 0..6, unstable on 7..9
+    ax = gj.plot_bifurcation_curves(fold)
+    full, light = (sorted((line for line in _curve_lines(ax, "fold")
+                           if line.get_gid().endswith(end)), key=lambda line: line.get_xdata()[0])
+                   for end in (":full", ":light"))
+    assert len(full) == 1 and len(light) == 1
+    # The runs share their end point: the line is unbroken.
+    np.testing.assert_array_equal(full[0].get_xdata(), fold.values["nu"][:8])
+    np.testing.assert_array_equal(light[0].get_xdata(), fold.values["nu"][7:])
+    assert light[0].get_linewidth() < full[0].get_linewidth()
+    assert light[0].get_linestyle() == "-"
+    assert mcolors.to_hex(light[0].get_color()) != "#000000"
+    assert "orbit unstable" in _legend_labels(ax)
+    _, ax2 = plt.subplots()
+    gj.plot_bifurcation_curves(fold, ax=ax2, unstable="hide")
+    (only,) = _curve_lines(ax2, "fold")
+    np.testing.assert_array_equal(only.get_xdata(), fold.values["nu"][:8])
+    _, ax3 = plt.subplots()
+    gj.plot_bifurcation_curves(fold, ax=ax3, unstable="same")
+    assert {line.get_linewidth() for line in _curve_lines(ax3, "fold")} == {1.6}
+    assert "orbit unstable" not in _legend_labels(ax3)
+
+
+def test_bifurcation_curves_with_swapped_params_are_drawn_swapped():
+    fold, pd, _, _ = _curves()
+    ax = gj.plot_bifurcation_curves([fold, pd])  # the axes: fold's (ν, B)
+    (line,) = _curve_lines(ax, "period_doubling")
+    np.testing.assert_array_equal(line.get_xdata(), pd.values["nu"])
+    np.testing.assert_array_equal(line.get_ydata(), pd.values["B"])
+    # Asked for (B, ν): the fold curve is swapped, the period-doubling curve is not.
+    _, ax2 = plt.subplots()
+    gj.plot_bifurcation_curves([fold, pd], ax=ax2, x="B")
+    assert ax2.get_xlabel() == "B" and ax2.get_ylabel() == "ν"
+    (line,) = _curve_lines(ax2, "period_doubling")
+    np.testing.assert_array_equal(line.get_xdata(), pd.values["B"])
+    lines = _curve_lines(ax2, "fold")
+    np.testing.assert_array_equal(np.concatenate([ln.get_xdata() for ln in lines]),
+                                  np.concatenate([fold.values["B"][:8], fold.values["B"][7:]]))
+    marks = {line.get_gid().split(":")[2]: tuple(line.get_xydata()[0]) for line in ax2.get_lines()
+             if ":special:" in str(line.get_gid())}
+    assert marks["cusp"] == (0.5, 2.0) and marks["fold_flip"] == (1.9, 1.8)
+
+
+def test_bifurcation_curves_mark_and_label_special_points():
+    ax = gj.plot_bifurcation_curves(list(_curves()))
+    _save(ax.figure, "bifurcation_curves_special")
+    special = [line for line in ax.get_lines() if ":special:" in str(line.get_gid())]
+    kinds = [line.get_gid().split(":")[2] for line in special]
+    # The crossing found on the period-doubling and on the grazing curve is marked once.
+    assert sorted(kinds) == ["crossing", "cusp", "fold_flip"]
+    by_kind = dict(zip(kinds, special))
+    assert len({line.get_marker() for line in special}) == 3
+    assert tuple(by_kind["crossing"].get_xydata()[0]) == (2.5, 3.0)
+    assert tuple(by_kind["cusp"].get_xydata()[0]) == (2.0, 0.5)
+    texts = {t.get_text(): t.xy for t in ax.texts}
+    assert texts == {"CP": (2.0, 0.5), "LPPD": (1.8, 1.9), "PD×GS": (2.5, 3.0)}
+    # The crossing seen from the grazing curve, whose root solve did not converge: "?".
+    _, ax2 = plt.subplots()
+    gj.plot_bifurcation_curves(_curves()[2], ax=ax2)
+    assert [t.get_text() for t in ax2.texts] == ["GS×PD?"]
+    _, ax3 = plt.subplots()
+    gj.plot_bifurcation_curves(list(_curves()), ax=ax3, annotate=False)
+    assert not ax3.texts and len([ln for ln in ax3.get_lines()
+                                  if ":special:" in str(ln.get_gid())]) == 3
+
+
+def test_bifurcation_curves_bad_input_names_the_argument():
+    fold, pd, _, _ = _curves()
+    with pytest.raises(ValueError, match=r"curves = 'fold'"):
+        gj.plot_bifurcation_curves("fold")
+    with pytest.raises(ValueError, match=r"curves = \[\]"):
+        gj.plot_bifurcation_curves([])
+    with pytest.raises(ValueError, match=r"curves\[1\] is a dict, not a BifurcationCurve"):
+        gj.plot_bifurcation_curves([fold, {"kind": "fold"}])
+    with pytest.raises(ValueError, match=r"curves\[0\] \(a fold curve in \('nu', 'B'\)\) has no "
+                                         r"parameter 'zeta' \(the y axis\)"):
+        gj.plot_bifurcation_curves([fold, pd], y="zeta")
+    with pytest.raises(ValueError, match=r"unstable = 'dim'"):
+        gj.plot_bifurcation_curves(fold, unstable="dim")
+    res, lam = _lambda_map()
+    with pytest.raises(ValueError, match=r"curves\[0\] \(a fold curve .* no parameter 'zeta'"):
+        gj.plot_map(types.SimpleNamespace(params={"nu": res.params["nu"],
+                                                  "zeta": res.params["B"]}, ok=res.ok),
+                    lam, curves=fold)
+    with pytest.raises(ValueError, match=r"curves = 3"):
+        gj.plot_map(res, lam, curves=3)
+    code = [Regime.PERIODIC] * 6
+    with pytest.raises(ValueError, match=r"curves\[0\] .* no parameter 'B'"):
+        plot_regime_map(_map_stand_in(code, [1] * 6),
+                        curves=_curve("fold", ("nu", "zeta"), [1.0, 2.0], [0.1, 0.2]))
+    g = gj.grid(nu=np.array([1.0, 2.0, 3.0]))
+    one_d = RegimeMap({"nu": np.asarray(g["nu"])}, np.ones(3, np.int32), np.ones(3, np.int32),
+                      np.zeros(3), np.zeros((3, 2)), np.zeros((3, 2)), np.zeros(3, np.int32),
+                      np.zeros((3, 4, 2)), ("nu",))
+    with pytest.raises(ValueError, match=r"curves: a 1-D map"):
+        plot_regime_map(one_d, curves=fold)
+
+
+def test_regime_map_with_curves_keeps_its_legend_and_limits():
+    code = [Regime.PERIODIC, Regime.TRANSIENT, Regime.CHAOTIC, Regime.TRANSIENT,
+            Regime.PERIODIC, Regime.QUASIPERIODIC]
+    period = [1, 2, 0, 0, 2, 0]
+    plain = plot_regime_map(_map_stand_in(code, period))
+    fold, pd, gs, _ = _curves()
+    ax = plot_regime_map(_map_stand_in(code, period), curves=[fold, pd, gs])
+    _save(ax.figure, "regime_map_curves")
+    map_labels = _legend_labels(plain)
+    assert _legend_labels(ax) == map_labels + _CURVE_LABELS[:3] + [
+        "orbit unstable", "CP: cusp", "LPPD: fold–flip", "crossing"]
+    # The map's entries are still its patches, hatching included.
+    handles = ax.get_legend().legend_handles
+    assert [h.get_hatch() for h in handles[:6]] == [h.get_hatch() for h in
+                                                     plain.get_legend().legend_handles]
+    assert [mcolors.to_hex(h.get_facecolor()) for h in handles[:6]] == \
+        [mcolors.to_hex(h.get_facecolor()) for h in plain.get_legend().legend_handles]
+    assert ax.get_xlim() == plain.get_xlim() and ax.get_ylim() == plain.get_ylim()
+    assert len(ax.collections) == len(plain.collections)  # the map's mesh and hatching
+    assert _curve_lines(ax, "fold") and _curve_lines(ax, "period_doubling")
+    assert all(line.get_zorder() > ax.collections[0].get_zorder() for line in ax.get_lines())
+    _check_symbols(ax.figure)
+    # Curves drawn later on the map: the same single legend.
+    ax2 = plot_regime_map(_map_stand_in(code, period))
+    gj.plot_bifurcation_curves([fold, pd, gs], ax=ax2)
+    assert _legend_labels(ax2) == _legend_labels(ax)
+    again = ax2.get_legend().legend_handles
+    assert [h.get_hatch() for h in again[:6]] == [h.get_hatch() for h in handles[:6]]
+    assert [mcolors.to_hex(h.get_facecolor()) for h in again[:6]] == \
+        [mcolors.to_hex(h.get_facecolor()) for h in handles[:6]]
+
+
+def test_lambda1_map_with_curves_keeps_its_colour_bar_and_limits():
+    res, lam = _lambda_map()
+    _, plain = plt.subplots(figsize=(8, 5), layout="constrained")
+    gj.plot_map(res, lam, ax=plain, cmap="coolwarm")
+    fig, ax = plt.subplots(figsize=(8, 5), layout="constrained")
+    gj.plot_map(res, lam, ax=ax, cmap="coolwarm", label="λ₁", curves=list(_curves()))
+    _save(fig, "lambda1_map_curves")
+    assert len(fig.axes) == 2 and fig.axes[1].get_ylabel() == "λ₁"  # the colour bar
+    assert ax.collections[0].norm.vcenter == 0.0
+    assert ax.get_xlim() == plain.get_xlim() and ax.get_ylim() == plain.get_ylim()
+    assert _legend_labels(ax) == _CURVE_LABELS + ["orbit unstable", "CP: cusp",
+                                                  "LPPD: fold–flip", "crossing"]
+    fig.canvas.draw()
+    # The legend is below the axes (the colour bar stays beside the map), inside the figure.
+    box, axes_box = ax.get_legend().get_window_extent(), ax.get_window_extent()
+    assert box.y1 <= axes_box.y0 and box.y0 >= fig.bbox.y0 - 0.5
+    _check_symbols(fig)
+
