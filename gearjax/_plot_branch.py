@@ -6,9 +6,11 @@ from .plot import legend_outside, marker_size, symbol
 
 __all__ = ["plot_branch"]
 
-_MARKERS = {"fold": ("o", "LP"), "period_doubling": ("s", "PD"), "branch_point": ("^", "BP")}
+_MARKERS = {"fold": ("o", "LP"), "period_doubling": ("s", "PD"), "branch_point": ("^", "BP"),
+            "grazing_separation": ("v", "GS"), "grazing_back_flank": ("D", "GB")}
 _KIND_NAMES = {"fold": "fold", "period_doubling": "period doubling",
-               "branch_point": "branch point"}
+               "branch_point": "branch point", "grazing_separation": "grazing, tooth separation",
+               "grazing_back_flank": "grazing, back flank"}
 _COMPONENTS = {0: "x", 1: "ẋ"}
 # gids of the artists `plot_branch` draws; the legend is rebuilt from them on every call, so a
 # second branch on the same axes adds its entries to one legend.
@@ -44,7 +46,9 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
       taken), `param_values` of shape `(k,)`.
     - `color`, `label`: of the branch (one legend entry per branch, on a stable part if any).
     - `annotate`: label the bifurcation points (`LP` fold, `PD` period doubling, `BP` branch
-      point) with their parameter values.
+      point, `GS` grazing with tooth separation, `GB` grazing with the back flank: the orbit
+      touches a contact boundary tangentially) with their parameter values. Markers: LP an open
+      circle, PD a square, BP a triangle, GS a downward triangle, GB a diamond (filled).
     - `all_section_points`: for a period-$p$ branch draw all $p$ section points
       $y(jT)$, $j = 0..p-1$ (available when the number of segments is a multiple of $p$, as for
       branches from `switch_branch`), as a brute-force diagram shows them; else only $y(0)$.

@@ -519,3 +519,27 @@ def test_lambda1_map_with_curves_keeps_its_colour_bar_and_limits():
     assert box.y1 <= axes_box.y0 and box.y0 >= fig.bbox.y0 - 0.5
     _check_symbols(fig)
 
+
+def test_branch_plot_marks_grazing():
+    branch = _branch_stand_in(kinds=())
+    flip = 25
+    for kind, k in (("grazing_separation", 10), ("grazing_back_flank", flip)):
+        branch.bifurcations.append(gj.BifurcationPoint(
+            kind=kind, param="zeta", param_value=float(branch.params[k]),
+            y=branch.segment_states[k, 0], segment_states=branch.segment_states[k],
+            multipliers=np.array([0.5, 0.2], complex), test_value=0.0, index=k,
+            eigenvector=np.zeros(2), tangent=np.zeros(3), periods=1, located=True,
+            iterations=3, arclength=float(branch.arclength[k])))
+    ax = gj.plot_branch(branch, label="period 1")
+    _save(ax.figure, "branch_grazing")
+    assert _legend_labels(ax) == ["period 1", "stable", "unstable",
+                                  "GS: grazing, tooth separation", "GB: grazing, back flank"]
+    marks = {line.get_gid().rsplit(":", 1)[1]: line for line in ax.get_lines()
+             if ":bif:" in str(line.get_gid())}
+    assert set(marks) == {"grazing_separation", "grazing_back_flank"}
+    assert marks["grazing_separation"].get_marker() != marks["grazing_back_flank"].get_marker()
+    assert tuple(marks["grazing_separation"].get_xydata()[0]) == (
+        branch.params[10], branch.segment_states[10, 0, 0])
+    texts = sorted(t.get_text() for t in ax.texts)
+    assert texts == sorted([f"GS {branch.params[10]:.6g}", f"GB {branch.params[flip]:.6g}"])
+    _check_symbols(ax.figure)
