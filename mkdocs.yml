@@ -60,6 +60,7 @@ nav:
   - Lane engine: engine.md
   - Sweeps: sweep.md
   - Periodic orbits: shooting.md
+  - Bifurcation curves and grazing: bifurcation_curves.md
   - Lyapunov exponents: lyapunov.md
   - Fitting: fit.md
   - Data format: data.md

@@ -307,7 +307,7 @@ class _Continuer:
         n = 2 * m
         self.w2 = np.concatenate([np.full(n, 1.0 / m), [param_weight ** 2]])
         import optimistix as optx
-        self.graze_solver = optx.GaussNewton(rtol=1e-3 * newton_tol, atol=1e-3 * newton_tol)
+        self.graze_solver = optx.GaussNewton(rtol=newton_tol, atol=newton_tol)
 
     def correct(self, z_pred, normal, max_dz):
         corr = _correct(self.model, self.options, jnp.asarray(z_pred, self.dtype),

@@ -163,6 +163,10 @@ class BifurcationCurve:
 # The extended systems (pure JAX)
 
 _GRAZING_WHICH = {GRAZING_SEPARATION: SEPARATION, GRAZING_BACK_FLANK: BACK_FLANK}
+# Relative step of the central difference that differentiates the fold/period-doubling test
+# function (error ~ step^2 from truncation plus tol/step from the integration: 1e-5 balances
+# them at the default tolerance 1e-9, both ~1e-4 relative at worst).
+_FD_STEP = 1e-5
 
 
 def _n_extra(kind):
@@ -193,11 +197,32 @@ def _system(model, options, u, border, kind: str, names: tuple, periods: int, m:
     if kind in _GRAZING_WHICH:
         w = u
         return grazing_system(model, options, w, names, periods, m, _GRAZING_WHICH[kind])
-    Y = u[:n].reshape(m, 2)
-    mod = replace_fields(model, names, u[n:])
-    lin = linearise(mod, options, Y, periods)
-    sigma, _ = _bordered(_test_matrix(lin.jac_y, m, kind), border[0], border[1])
-    return jnp.concatenate([lin.residual, sigma[None]]), lin.status
+    def raw(uu):
+        mod = replace_fields(model, names, uu[n:])
+        lin = linearise(mod, options, uu[:n].reshape(m, 2), periods)
+        sigma, _ = _bordered(_test_matrix(lin.jac_y, m, kind), border[0], border[1])
+        return lin.residual, sigma, lin.status
+
+    # The shooting rows are differentiated by AD as everywhere; the test function's row needs
+    # second derivatives of the flow, which nested forward-mode AD through the event-located
+    # flow does not give exactly (the segment end times are differentiated to first order: see
+    # the module documentation), so its directional derivative is a central difference of the
+    # exact first-order (AD) test function.
+    @jax.custom_jvp
+    def sigma_of(uu):
+        return raw(uu)[1]
+
+    @sigma_of.defjvp
+    def _sigma_jvp(primals, tangents):
+        (uu,), (du,) = primals, tangents
+        size = jnp.max(jnp.abs(du))
+        safe = jnp.where(size > 0, size, 1.0)
+        eps = _FD_STEP * (1 + jnp.max(jnp.abs(uu))) / safe
+        d = (raw(uu + eps * du)[1] - raw(uu - eps * du)[1]) / (2 * eps)
+        return raw(uu)[1], jnp.where(size > 0, d, jnp.zeros_like(d))
+
+    residual, _, status = raw(u)
+    return jnp.concatenate([residual, sigma_of(u)[None]]), status
 
 
 class _CurveCorrection(eqx.Module):
@@ -547,7 +572,7 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
     - `newton_tol`: corrector tolerance (default: the branch's).
     - `max_corrector_iter`: Newton iterations per correction.
     - `root_finder`: an optimistix root finder or least-squares solver for the corrector
-      (default: `optimistix.GaussNewton` at `newton_tol / 1000`, i.e. Newton's method; the
+      (default: `optimistix.GaussNewton` at `rtol = atol = newton_tol`, i.e. Newton's method; the
       Jacobian is forward-mode AD); convergence is judged by the residual, as in
       `continuation`.
     - `locate`: locate codimension-two points.
@@ -587,7 +612,7 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
     if not (isinstance(tol, (int, float)) and 0 < tol < 1):
         raise ValueError(f"newton_tol = {tol!r} is out of range; allowed: 0 < newton_tol < 1")
     if root_finder is None:
-        root_finder = optx.GaussNewton(rtol=1e-3 * tol, atol=1e-3 * tol)
+        root_finder = optx.GaussNewton(rtol=tol, atol=tol)
     elif not isinstance(root_finder, (optx.AbstractRootFinder, optx.AbstractLeastSquaresSolver,
                                       optx.AbstractMinimiser)):
         raise ValueError(f"root_finder = {root_finder!r}; allowed: an optimistix root finder, "
