@@ -37,12 +37,19 @@ approximation, good when the residuals are small and the model is close to linea
 over a few standard errors.
 
 **Gradients.** The flow supports forward-mode AD only (see `gearjax._integrate`), so the
-Jacobian is computed with `jax.jacfwd` (one vmapped tangent solve per evaluation). The optax
-optimisers get the loss gradient $J^\top r$ through a `jax.custom_vjp` whose forward pass uses
-that Jacobian.
+Jacobian is computed with `jax.jacfwd` (one vmapped tangent solve per evaluation), by one
+compiled function that the standard errors use too.
+
+**Solvers.** `optx.least_squares` runs the fit with a solver object: an optimistix
+least-squares solver (default `optx.LevenbergMarquardt`), an optimistix minimiser, or an optax
+`GradientTransformation` (wrapped in `optx.OptaxMinimiser`, minimising $L$). The solver sees
+the unknowns scaled to unit columns of the starting Jacobian, and gets $r$ and $J$ from the
+host: a `jax.custom_jvp` applies $J$ (and its transpose for the minimisers), so the flow is
+compiled once, outside the solve, and never linearised by the solver.
 """
 
 import dataclasses
+import itertools
 import json
 import math
 import os
@@ -51,6 +58,7 @@ import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -68,8 +76,6 @@ from ._status import Status
 
 __all__ = ["FitResult", "SyntheticTransmissionError", "fit", "synthetic_transmission_error",
            "write_fit_report"]
-
-_OPTIMIZERS = ("levenberg-marquardt", "optimistix-lm", "optimistix-gn", "adam", "lbfgs")
 
 # Parameters of the gear models that must stay positive (log) or inside a range (logistic).
 _DEFAULT_BOUNDS = {
@@ -289,32 +295,6 @@ def _segment(model, options, y0, ts):
     return jnp.concatenate([y0[None], ys], axis=0), final.status
 
 
-def _residuals(u, problem):
-    """The residual vector, with a JVP rule that materialises the Jacobian once.
-
-    Linearising the flow's `while_loop` directly (as `jax.linearize` does inside optimistix)
-    re-runs the whole loop for every Jacobian-vector product; with this rule the Jacobian is
-    computed once per point by one vmapped forward-mode pass and each product is a matmul
-    (measured: an optimistix LM step 0.39 s without, see docs/fit.md).
-    """
-
-    @jax.custom_jvp
-    def res(v):
-        return problem.residuals(v)
-
-    @res.defjvp
-    def res_jvp(primals, tangents):
-        (v,), (dv,) = primals, tangents
-        r, jac = _value_and_jac_impl(v, problem)
-        return r, jac @ dv
-
-    return res(u)
-
-
-def _residuals_aux(u, problem):
-    return _residuals(u, problem), None
-
-
 def _value_and_jac_impl(u, problem):
     return _evaluate_impl(u, problem)[:2]
 
@@ -333,155 +313,128 @@ def _evaluate_impl(u, problem):
 _evaluate = eqx.filter_jit(_evaluate_impl)
 
 
-def _loss_custom_vjp(u, problem):
-    """0.5*|r|^2 with a reverse-mode rule built from the forward-mode Jacobian."""
-
-    @jax.custom_vjp
-    def loss(v):
-        r = problem.residuals(v)
-        return 0.5 * jnp.sum(r**2)
-
-    def fwd(v):
-        r, jac = _value_and_jac_impl(v, problem)
-        return 0.5 * jnp.sum(r**2), jac.T @ r
-
-    def bwd(grad, ct):
-        return (ct * grad,)
-
-    loss.defvjp(fwd, bwd)
-    return loss(u)
-
-
 # ---------------------------------------------------------------------------------------------
-# Optimisers: each a host loop around a jitted step, so the loss can be displayed as it goes.
+# The solver: optimistix, with optax transformations wrapped in `optx.OptaxMinimiser`
 
 
-def _run_lm(u, problem, max_steps, tol, report):
-    r"""Levenberg–Marquardt with Marquardt's diagonal scaling, on the host.
+_ALLOWED_SOLVERS = ("None (the default: optx.LevenbergMarquardt(rtol=tol, atol=tol)), an "
+                    "optimistix least-squares solver (optx.LevenbergMarquardt, "
+                    "optx.GaussNewton, optx.Dogleg, optx.IndirectLevenbergMarquardt, ...), an "
+                    "optimistix minimiser (optx.BFGS, ...), or an optax.GradientTransformation "
+                    "(e.g. optax.adam(1e-2))")
 
-    Each evaluation is one compiled call giving $r$ and $J$ (forward mode); the damped normal
-    equations $(J^\top J + \lambda\,\mathrm{diag}(J^\top J))\,\delta = -J^\top r$ are solved
-    in numpy as the least-squares problem $[J; \sqrt{\lambda D}]\,\delta \approx [-r; 0]$, and
-    $\lambda$ is updated by Nielsen's rule from the gain ratio.
+
+def _check_solver(solver, tol):
+    """The optimistix solver that `fit` runs, and its description for the record."""
+    if solver is None:
+        solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
+    elif isinstance(solver, optax.GradientTransformation):
+        # The transformation is a pair of closures: its repr says nothing of its settings.
+        described = (f"OptaxMinimiser(optim={type(solver).__name__}(...), rtol={tol!r}, "
+                     f"atol={tol!r})")
+        return optx.OptaxMinimiser(solver, rtol=tol, atol=tol), described
+    elif not isinstance(solver, optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser):
+        hint = ""
+        if isinstance(solver, diffrax.AbstractSolver):
+            hint = ("; the integrator of the flow is set by options=IntegrationOptions("
+                    "solver=...)")
+        elif isinstance(solver, str):
+            hint = "; the optimizer strings are gone, pass a solver object"
+        raise ValueError(f"solver = {solver!r} is not allowed; allowed: {_ALLOWED_SOLVERS}"
+                         f"{hint}")
+    return solver, eqx.tree_pformat(solver, width=10_000)
+
+
+class _Record:
+    """One fit in progress, as the host evaluation of its residuals sees it."""
+
+    def __init__(self, problem, scale, report):
+        self.problem, self.scale, self.report = problem, scale, report
+        self.history = []
+        # JAX runs a callback with the CPU as default device; the caller's default keeps the
+        # flow on the caller's device and `_evaluate`'s cache entry the caller's.
+        self.device = jax.config.jax_default_device
+
+
+# The fits in progress, by id: the compiled solve calls one module-level host function with the
+# id of its fit, so it is compiled once for every problem of its size.
+_RECORDS: dict[int, _Record] = {}
+_NEXT_ID = itertools.count()
+
+
+def _host_evaluate(z, fit_id):
+    r"""$r$ and $\partial r/\partial z$ at the scaled unknowns `z`, by the compiled `_evaluate`
+    (the same function the standard errors use, so it compiles once per fit); records the loss
+    and reports it."""
+    record = _RECORDS[int(fit_id)]
+    with jax.default_device(record.device):
+        r, jac, _ = _evaluate(jnp.asarray(np.asarray(z) / record.scale), record.problem)
+    r, jac = np.asarray(r), np.asarray(jac) / record.scale
+    record.history.append(0.5 * float(r @ r))
+    record.report(len(record.history), record.history[-1])
+    return r, jac
+
+
+@eqx.filter_custom_jvp
+def _objective(z, args):
+    r"""The residual vector in the scaled unknowns $z = s \odot u$, for optimistix.
+
+    Its value and Jacobian come from the host (`_host_evaluate`), with a JVP rule that applies
+    the Jacobian: linearising the flow's `while_loop` inside optimistix re-ran the whole loop
+    for every Jacobian-vector product (an LM step took 0.39 s instead of 12 ms), and a flow
+    traced into the solve compiled it a second time beside `_evaluate`. Reverse mode (optax, the
+    optimistix minimisers) transposes the same matmul, so it needs no reverse pass through the
+    flow either.
     """
-    r, jac, _ = jax.tree_util.tree_map(np.asarray, _evaluate(u, problem))
-    u = np.asarray(u)
-    loss = 0.5 * float(r @ r)
-    scale = np.maximum(np.sum(jac**2, axis=0), 1e-12)
-    lam, grow = 1e-3, 2.0
-    newton_gain = np.inf
-    history, converged = [], False
-    for step in range(1, max_steps + 1):
-        grad = jac.T @ r
-        scale = np.maximum(scale, np.sum(jac**2, axis=0))
-        aug = np.concatenate([jac, np.diag(np.sqrt(lam * scale))])
-        rhs = np.concatenate([-r, np.zeros_like(u)])
-        delta = np.linalg.lstsq(aug, rhs, rcond=None)[0]
-        predicted = -(grad @ delta) - 0.5 * float(np.sum((jac @ delta) ** 2))
-        r_new, jac_new, _ = jax.tree_util.tree_map(
-            np.asarray, _evaluate(jnp.asarray(u + delta), problem))
-        loss_new = 0.5 * float(r_new @ r_new)
-        gain = (loss - loss_new) / predicted if predicted > 0 else -1.0
-        if np.isfinite(loss_new) and gain > 0:
-            u, r, jac, loss = u + delta, r_new, jac_new, loss_new
-            lam *= max(1 / 3, 1 - (2 * gain - 1) ** 3)
-            grow = 2.0
-            # Converged when even the undamped Gauss-Newton step would lower the loss by less
-            # than tol (relative). A small damped step or a small decrease is not enough: with
-            # a large lambda the iteration crawls along a valley of correlated parameters.
-            newton = np.linalg.lstsq(jac, -r, rcond=None)[0]
-            newton_gain = 0.5 * float(np.sum((jac @ newton) ** 2))
-            converged = newton_gain <= tol * max(loss, 1e-300)
-        else:
-            lam *= grow
-            grow *= 2.0
-        history.append(loss)
-        report(step, loss)
-        if converged:
-            break
-        if lam > 1e16:
-            # No step lowers the loss any more: the limit of the integration accuracy
-            # (rtol ~1e-9 makes r noisy at that level). Accept when the Gauss-Newton step is
-            # small anyway: a relative decrease 1e-4 is about 0.01 * sqrt(n) standard errors.
-            converged = newton_gain <= 1e-4 * max(loss, 1e-300)
-            break
-    return jnp.asarray(u), history, converged
+    return _host_call(z, args)[0]
 
 
-def _lsq_solver(optimizer, tol):
-    if optimizer == "optimistix-lm":
-        return optx.LevenbergMarquardt(rtol=tol, atol=tol)
-    return optx.GaussNewton(rtol=tol, atol=tol)
+def _host_call(z, args):
+    fit_id, n_residuals = args
+    shapes = (jax.ShapeDtypeStruct((n_residuals,), z.dtype),
+              jax.ShapeDtypeStruct((n_residuals, z.size), z.dtype))
+    return jax.pure_callback(_host_evaluate, shapes, z, fit_id)
+
+
+@_objective.def_jvp
+def _objective_jvp(primals, tangents):
+    z, args = primals
+    dz, _ = tangents
+    r, jac = _host_call(z, args)
+    return r, jac @ dz
 
 
 @eqx.filter_jit
-def _lsq_init(solver, u, problem):
-    f_struct = jax.eval_shape(lambda: _residuals(u, problem))
-    return solver.init(_residuals_aux, u, problem, {}, f_struct, None, frozenset())
+def _solve(solver, z, fit_id, n_residuals, max_steps):
+    sol = optx.least_squares(_objective, solver, z, args=(fit_id, n_residuals),
+                             max_steps=max_steps, throw=False)
+    return sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"]
 
 
-@eqx.filter_jit
-def _lsq_step(solver, u, problem, state):
-    u, state, _ = solver.step(_residuals_aux, u, problem, {}, state, frozenset())
-    done, result = solver.terminate(_residuals_aux, u, problem, {}, state, frozenset())
-    loss = 0.5 * jnp.sum(state.f_info.residual**2)
-    return u, state, done, result == optx.RESULTS.successful, loss
+def _run_solver(solver, u, problem, max_steps, report):
+    r"""`optx.least_squares` of the residuals from `u`: the final point, the loss at each point
+    the solver evaluated, whether it met its tolerance, and its step count.
 
-
-def _run_lsq(optimizer, u, problem, max_steps, tol, report):
-    solver = _lsq_solver(optimizer, tol)
-    state = _lsq_init(solver, u, problem)
-    history = []
-    converged = False
-    for step in range(max_steps):
-        u, state, done, ok, loss = _lsq_step(solver, u, problem, state)
-        if step > 0:  # the first step only evaluates the starting point
-            history.append(float(loss))
-            report(step, history[-1])
-        if bool(done):
-            converged = bool(ok)
-            break
-    return u, history, converged
-
-
-@eqx.filter_jit
-def _optax_step(opt, u, opt_state, problem):
-    value_fn = _LossFn(problem)
-    loss, grad = jax.value_and_grad(value_fn)(u)
-    updates, opt_state = opt.update(grad, opt_state, u, value=loss, grad=grad,
-                                    value_fn=value_fn)
-    return optax.apply_updates(u, updates), opt_state, loss, grad
-
-
-class _LossFn(eqx.Module):
-    problem: _Problem
-
-    def __call__(self, u):
-        return _loss_custom_vjp(u, self.problem)
-
-
-def _run_optax(optimizer, u, problem, max_steps, tol, learning_rate, report):
-    if optimizer == "adam":
-        opt = optax.adam(learning_rate)
-    else:
-        opt = optax.lbfgs()
-    opt_state = opt.init(u)
-    history = []
-    converged = False
-    for step in range(max_steps):
-        u_new, opt_state, loss, grad = _optax_step(opt, u, opt_state, problem)
-        loss = float(loss)
-        history.append(loss)
-        report(step + 1, loss)
-        small_grad = float(jnp.max(jnp.abs(grad))) <= tol * max(1.0, loss)
-        small_change = len(history) > 1 and abs(history[-2] - loss) <= tol * max(loss, 1e-300)
-        if small_grad or small_change:
-            # Only a small gradient counts as convergence: a first-order method also stalls
-            # with a small change of the loss far from the optimum (measured: docs/fit.md).
-            converged = bool(small_grad)
-            break
-        u = u_new
-    return u, history, converged
+    The solver works in $z = s \odot u$ with $s_i = \|\partial r/\partial u_i\|$ at the
+    start (1 for a column that is zero): unit columns of the starting Jacobian, so that a
+    damping $\lambda I$ in $z$ is Marquardt's $\lambda\,\mathrm{diag}(J^\top J)$ in $u$ and a
+    tolerance means the same for every unknown (they range over orders of magnitude: a log
+    damping ratio, a backlash, the states).
+    """
+    r0, jac0, _ = _evaluate(u, problem)
+    norms = np.sqrt(np.sum(np.asarray(jac0) ** 2, axis=0))
+    scale = np.where(np.isfinite(norms) & (norms > 0), norms, 1.0)
+    fit_id = next(_NEXT_ID)
+    record = _RECORDS[fit_id] = _Record(problem, scale, report)
+    try:
+        # The solver's own work is small dense linear algebra: on the CPU, so that on an
+        # accelerator the host call never waits on the device that waits on it.
+        with jax.default_device(jax.devices("cpu")[0]):
+            z, ok, steps = _solve(solver, jnp.asarray(np.asarray(u) * scale),
+                                  jnp.asarray(fit_id), int(r0.size), max_steps)
+    finally:
+        del _RECORDS[fit_id]
+    return jnp.asarray(np.asarray(z) / scale), record.history, bool(ok), int(steps)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -503,10 +456,15 @@ class FitResult(eqx.Module):
     - `rss`, `dof`, `sigma2`: weighted residual sum of squares, degrees of freedom $n - p$,
       and $\hat s^2 = \mathrm{RSS}/(n - p)$.
     - `max_gap`: the largest continuity defect between segments (0 for one segment).
-    - `loss_history`: the loss $\tfrac12\|r\|^2$ after each step.
-    - `converged`: whether the optimiser met its tolerance within `max_steps` and every solve
+    - `loss_history`: the loss $\tfrac12\|r\|^2$ at each point the solver evaluated, in
+      order (one a step for the optimistix least-squares solvers and optax; a trust-region
+      solver's rejected trial points show their larger loss, the last entry is the final
+      loss).
+    - `converged`: whether the solver met its tolerance within `max_steps` and every solve
       succeeded.
-    - `n_steps`, `optimizer`, `wall_time`: work done.
+    - `n_steps`, `wall_time`: work done (the solver's step count, the wall time of `fit`).
+    - `solver`: the solver that ran, as its `repr` (an optax transformation is opaque: its
+      settings are not shown).
     - `provenance`: what made the fit (set by `fit`: the starting model's fields, the
       integration options, the fit's settings, package versions, backend, date), a
       JSON-serialisable dict (static).
@@ -529,7 +487,7 @@ class FitResult(eqx.Module):
     loss_history: np.ndarray
     converged: bool
     n_steps: int
-    optimizer: str = eqx.field(static=True)
+    solver: str = eqx.field(static=True)
     wall_time: float
     provenance: dict | None = eqx.field(default=None, static=True)
 
@@ -542,8 +500,8 @@ class FitResult(eqx.Module):
             lines.append(f"{n:<{width}}  {self.params[n]:>14.8g}  {self.stderr[n]:>11.3g}")
         lines.append(f"rss = {self.rss:.4g}, dof = {self.dof}, sigma = "
                      f"{np.sqrt(self.sigma2):.4g}, max gap = {self.max_gap:.2g}")
-        lines.append(f"{self.optimizer}: {self.n_steps} steps, converged = {self.converged}, "
-                     f"{self.wall_time:.2f} s")
+        lines.append(f"{self.solver.split('(')[0]}: {self.n_steps} steps, converged = "
+                     f"{self.converged}, {self.wall_time:.2f} s")
         return "\n".join(lines)
 
 
@@ -684,9 +642,9 @@ def _segment_layout(n, segments):
 def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, float] = (
         "zeta", "eta"), *, y0=None, y0_guess=None, segments: int = 1,
         continuity_weight: float = 100.0, sigma=None, bounds=None, observation="x",
-        optimizer: str = "levenberg-marquardt", max_steps: int = 100, tol: float = 1e-8,
-        learning_rate: float = 1e-2, progress=None, options: IntegrationOptions | None = None,
-        solver=None, rtol=None, atol=None, max_segments=None) -> FitResult:
+        solver=None, max_steps: int = 100, tol: float = 1e-6, progress=None,
+        options: IntegrationOptions | None = None, rtol=None, atol=None,
+        max_segments=None) -> FitResult:
     r"""Fit model parameters (and initial states) to a transmission-error record.
 
     Least squares between the model's TE at the sample times and the data, with multiple
@@ -712,53 +670,52 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
       `1 < contact_ratio < 2`; others unbounded); `None` for an open side. Bounds reaching
       outside a parameter's allowed range (`model.check()`) are refused.
     - `observation`: `"x"` (default), `"v"`, or `h(model, t, y)` vectorised over samples.
-    - `optimizer`: `"levenberg-marquardt"` (default: Marquardt-scaled LM on the host, one
-      compiled residual-and-Jacobian call per step), `"optimistix-lm"`
-      (`optimistix.LevenbergMarquardt`), `"optimistix-gn"` (`optimistix.GaussNewton`), `"adam"`
-      or `"lbfgs"` (optax). See `docs/fit.md` for the measurements.
-    - `max_steps`, `tol`: optimiser step budget and tolerance (optimistix: relative and absolute
-      on the step and the residuals; optax: relative change of the loss).
-    - `learning_rate`: for `"adam"`.
-    - `progress`: `None`, `True` (print the loss at each step to stderr), or `f(step, loss)`.
+    - `solver`: the optimiser, run by `optx.least_squares`: an optimistix least-squares solver
+      (`optx.LevenbergMarquardt(rtol, atol)`, `optx.GaussNewton`, `optx.Dogleg`,
+      `optx.IndirectLevenbergMarquardt`, ...), an optimistix minimiser (`optx.BFGS`, ...) of
+      the loss, or an `optax.GradientTransformation` (e.g. `optax.adam(1e-2)`: the loss is
+      minimised by optax through `optx.OptaxMinimiser(solver, rtol=tol, atol=tol)`). `None`
+      (default): `optx.LevenbergMarquardt(rtol=tol, atol=tol)`. The solver works in the
+      unknowns scaled to unit columns of the starting Jacobian, so its tolerances are in those
+      units. See `docs/fit.md` for the measurements. (The integrator is not set here but by
+      `options`.)
+    - `max_steps`: the solver's step budget.
+    - `tol`: the tolerance of the default solver and of an optax one (optimistix's Cauchy
+      criterion, relative and absolute, on the step and on the residuals); ignored for a
+      solver object, which carries its own.
+    - `progress`: `None`, `True` (print the loss at each evaluation to stderr), or
+      `f(step, loss)`, called from the solve (a JAX host callback) at each evaluation.
     - `options`: an `IntegrationOptions` for the model's flow (default
       `IntegrationOptions()`: Tsit5 at rtol = atol = 1e-9); `max_steps` there is the flow's
-      step budget per segment (`max_steps` here counts optimiser steps).
-    - `solver`, `rtol`, `atol`, `max_segments`: shorthands that override the fields of
-      `options` (None: from `options`).
+      step budget per segment (`max_steps` here counts solver steps).
+    - `rtol`, `atol`, `max_segments`: shorthands that override the fields of `options` (None:
+      from `options`). There is no `solver` shorthand for the integrator here: `solver` is the
+      optimiser (`options=IntegrationOptions(solver=diffrax.Dopri8())` sets the integrator).
 
     **Returns:** a `FitResult`.
     """
     start = time.perf_counter()
     model = checked_model(model)
-    if optimizer not in _OPTIMIZERS:
-        raise ValueError(f"optimizer = {optimizer!r} is not known; allowed: "
-                         + ", ".join(map(repr, _OPTIMIZERS)))
     check_count("max_steps", max_steps)
-    for name, val in (("tol", tol), ("learning_rate", learning_rate)):
-        _check_positive(name, val)
+    _check_positive("tol", tol)
+    solver, described = _check_solver(solver, tol)
     report = _reporter(progress)
     problem, u0, (ts, te, w, layout, p_eff) = _build_problem(
         model, ts, te, params, y0=y0, y0_guess=y0_guess, segments=segments,
         continuity_weight=continuity_weight, sigma=sigma, bounds=bounds,
-        observation=observation, options=options, solver=solver, rtol=rtol, atol=atol,
+        observation=observation, options=options, rtol=rtol, atol=atol,
         max_segments=max_segments)
-    if optimizer == "levenberg-marquardt":
-        u, history, converged = _run_lm(u0, problem, int(max_steps), tol, report)
-    elif optimizer in ("optimistix-lm", "optimistix-gn"):
-        u, history, converged = _run_lsq(optimizer, u0, problem, int(max_steps), tol, report)
-    else:
-        u, history, converged = _run_optax(optimizer, u0, problem, int(max_steps), tol,
-                                           learning_rate, report)
-    result = _finish(problem, u, history, converged, optimizer, ts, te, w, layout, p_eff,
-                     time.perf_counter() - start)
+    u, history, converged, steps = _run_solver(solver, u0, problem, int(max_steps), report)
+    result = _finish(problem, u, history, converged, steps, described, ts, te, w, layout,
+                     p_eff, time.perf_counter() - start)
     observed = observation if isinstance(observation, str) else getattr(
         observation, "__qualname__", repr(observation))
     return dataclasses.replace(result, provenance=provenance(
         model, problem.options, entry="fit", params=list(problem.names), y0=y0,
         y0_guess=y0_guess, segments=segments, continuity_weight=continuity_weight,
         sigma=sigma if sigma is None or np.ndim(sigma) == 0 else "per sample",
-        bounds=bounds, observation=observed, optimizer=optimizer, max_steps=max_steps,
-        tol=tol, learning_rate=learning_rate, n_samples=int(ts.size),
+        bounds=bounds, observation=observed, solver=described, max_steps=max_steps,
+        tol=tol, n_samples=int(ts.size),
         t_range=[float(ts[0]), float(ts[-1])]))
 
 
@@ -782,10 +739,9 @@ def _covariance(jac, sigma2, dtheta):
 
 def _build_problem(model, ts, te, params, *, y0=None, y0_guess=None, segments=1,
                    continuity_weight=100.0, sigma=None, bounds=None, observation="x",
-                   options=None, solver=None, rtol=None, atol=None, max_segments=None):
+                   options=None, rtol=None, atol=None, max_segments=None):
     """Check the inputs of `fit` and build its least-squares problem and starting point."""
-    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol,
-                         max_segments=max_segments)
+    opts = merge_options(options, rtol=rtol, atol=atol, max_segments=max_segments)
     _check_observation(observation)
     check_count("segments", segments)
     _check_positive("continuity_weight", continuity_weight)
@@ -860,7 +816,7 @@ def _reporter(progress):
                      "callable f(step, loss)")
 
 
-def _finish(problem, u, history, converged, optimizer, ts, te, w, layout, p_eff, wall):
+def _finish(problem, u, history, converged, steps, solver, ts, te, w, layout, p_eff, wall):
     r, jac, (obs, gaps, status) = jax.tree_util.tree_map(np.asarray, _evaluate(u, problem))
     segments = layout.size - 1
     te_fit = np.empty_like(te)
@@ -897,7 +853,7 @@ def _finish(problem, u, history, converged, optimizer, ts, te, w, layout, p_eff,
         rss=rss, dof=int(dof), sigma2=float(sigma2),
         max_gap=float(np.max(np.abs(gaps))) if gaps.size else 0.0,
         loss_history=np.asarray(history), converged=bool(converged and solves_ok),
-        n_steps=len(history), optimizer=optimizer, wall_time=float(wall))
+        n_steps=steps, solver=solver, wall_time=float(wall))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -932,7 +888,7 @@ def write_fit_report(result: FitResult, out_dir, ts, te, *, name="fit"):
         "max_gap": result.max_gap,
         "converged": result.converged,
         "n_steps": result.n_steps,
-        "optimizer": result.optimizer,
+        "solver": result.solver,
         "wall_time_s": result.wall_time,
         "loss_history": np.asarray(result.loss_history).tolist(),
     }

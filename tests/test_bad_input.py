@@ -278,8 +278,6 @@ def _record():
         (dict(max_steps=0), r"max_steps = 0 is out of range; allowed: integer >= 1"),
         (dict(max_steps=2.5), r"max_steps = 2\.5 is out of range; allowed: integer >= 1"),
         (dict(max_steps=True), r"max_steps = True is out of range; allowed: integer >= 1"),
-        (dict(learning_rate=-0.1), r"learning_rate = -0\.1 is out of range; allowed: "
-                                   r"learning_rate > 0"),
         (dict(segments=1.5), r"segments = 1\.5 is out of range; allowed: integer >= 1"),
         (dict(segments=True), r"segments = True is out of range; allowed: integer >= 1"),
         (dict(continuity_weight=-1.0), r"continuity_weight = -1\.0 is out of range; allowed: "

@@ -14,10 +14,13 @@ session (about 15 s on 2 cores); repeated fits then take well under a second.
 
 import json
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
+import optimistix as optx
 import pytest
 from reference import sato_reference
 
@@ -286,13 +289,51 @@ def test_unidentifiable_parameter_warns(back_contact_fit):
     assert result.stderr["eta"] == np.inf
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("optimizer", ["optimistix-lm"])  # GN and the optax ones: docs/fit.md
-def test_other_optimizers(back_contact_fit, optimizer):
+def test_default_solver_recorded(back_contact_fit):
+    _, result = back_contact_fit
+    assert result.solver.startswith("LevenbergMarquardt(rtol=1e-06, atol=1e-06,")
+    assert result.provenance["solver"] == result.solver
+    assert result.summary().splitlines()[-1].startswith("LevenbergMarquardt: ")
+
+
+def test_user_gauss_newton(back_contact_fit):
+    """A user's `optx.GaussNewton` is the solver that runs (recorded, with its own tolerances)
+    and, started from the LM optimum moved by two standard errors, comes back to it."""
     data, reference = back_contact_fit
-    result = _fit(BACK_CONTACT, data, optimizer=optimizer, max_steps=300)
+    start = {n: v + 2 * reference.stderr[n] for n, v in reference.params.items()}
+    result = fit(_guess_model(BACK_CONTACT), data.t, data.te, start,
+                 solver=optx.GaussNewton(rtol=1e-7, atol=1e-7))
+    assert result.solver.startswith("GaussNewton(rtol=1e-07, atol=1e-07,")
+    assert result.converged and result.n_steps < 20
     for name in BACK_CONTACT["guess"]:
-        assert abs(result.params[name] - reference.params[name]) < 0.1 * reference.stderr[name]
+        assert abs(result.params[name] - reference.params[name]) < 0.01 * reference.stderr[name]
+
+
+def test_optax_adam(back_contact_fit):
+    """An `optax.adam` minimises the loss (through `optx.OptaxMinimiser`, its gradient by
+    transposing the forward-mode Jacobian): it is recorded, lowers the loss from the 30 %
+    guess, and does not claim convergence. It does not reach the LM answer: from the guess after
+    2000 steps at lr 1e-2 it sits in a local minimum (loss 0.333 against 0.1007), from two
+    standard errors off the LM optimum after 300 steps it is still ~2 SE off (docs/fit.md)."""
+    data, reference = back_contact_fit
+    result = _fit(BACK_CONTACT, data, solver=optax.adam(1e-2), max_steps=60)
+    assert result.solver.startswith("OptaxMinimiser(optim=GradientTransformationExtraArgs(")
+    assert result.provenance["solver"] == result.solver
+    assert result.n_steps == len(result.loss_history) == 60 and not result.converged
+    assert result.loss_history[-1] < 0.5 * result.loss_history[0]
+    assert result.loss_history[-1] > reference.loss_history[-1]
+
+
+def test_bad_solver():
+    ts, te = _small_record()
+    model = SatoModel(zeta=0.05, nu=1.5, B=3.5, B0=1.0, eta=2.0)
+    for bad in ("levenberg-marquardt", diffrax.Tsit5(), optx.Newton(rtol=1e-6, atol=1e-6)):
+        with pytest.raises(ValueError, match=r"solver = .* is not allowed; allowed: None"):
+            fit(model, ts, te, ("zeta",), solver=bad)
+    with pytest.raises(ValueError, match=r"options=IntegrationOptions\(solver=\.\.\.\)"):
+        fit(model, ts, te, ("zeta",), solver=diffrax.Dopri8())
+    with pytest.raises(ValueError, match=r"pass a solver object"):
+        fit(model, ts, te, ("zeta",), solver="adam")
 
 
 # -- bad inputs ---------------------------------------------------------------------------------
@@ -316,7 +357,7 @@ def _small_record():
         (dict(params=("zeta", "zeta")), r"twice"),
         (dict(segments=0), r"segments = 0"),
         (dict(segments=15), r"segments = 15 is too many"),
-        (dict(optimizer="newton"), r"optimizer = 'newton'"),
+        (dict(solver="newton"), r"solver = 'newton' is not allowed"),
         (dict(params=("zeta", "B"), bounds={"B": (1.0, 0.5)}), r"bounds for 'B'"),
         (dict(bounds={"B": (0.0, None)}), r"bounds names 'B', which is not fitted"),
         (dict(observation="y"), r"observation = 'y'"),

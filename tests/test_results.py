@@ -82,10 +82,11 @@ def test_provenance_of_fit():
                                            solver=diffrax.Tsit5())
     start = gj.SatoModel(**dict(BASE, zeta=0.1))
     res = gj.fit(start, data.t, data.te, ("zeta",), y0=(0.5, 0.0), max_steps=3,
-                 solver=diffrax.Tsit5())
+                 options=gj.IntegrationOptions(solver=diffrax.Tsit5()))
     # The starting model (what the fit was given), not the fitted one (in res.model).
     _check_provenance(res.provenance, "fit", dict(zeta=0.1), params=["zeta"], y0=[0.5, 0.0],
-                      optimizer="levenberg-marquardt", n_samples=40)
+                      solver=res.solver, n_samples=40)
+    assert res.solver.startswith("LevenbergMarquardt(")
 
 
 def test_sweep_provenance_and_the_list_sweep_as_xarray(tmp_path):
