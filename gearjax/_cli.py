@@ -173,6 +173,25 @@ def _solver(name):
     return dict(tsit5=diffrax.Tsit5, dopri5=diffrax.Dopri5, dopri8=diffrax.Dopri8)[name]()
 
 
+_FIT_SOLVERS = ("levenberg-marquardt", "indirect-levenberg-marquardt", "dogleg", "gauss-newton")
+
+
+def _fit_solver(name):
+    """The optimistix solver of `fit --optimizer` (None: `gearjax.fit`'s default, which is
+    `optx.LevenbergMarquardt` at `fit`'s default tol); the others at that tol too."""
+    if name == "levenberg-marquardt":
+        return None
+    import optimistix as optx
+
+    import gearjax as gj
+
+    tol = _api_default(gj.fit, "tol")
+    return dict(dogleg=optx.Dogleg, **{"indirect-levenberg-marquardt":
+                                       optx.IndirectLevenbergMarquardt,
+                                       "gauss-newton": optx.GaussNewton})[name](rtol=tol,
+                                                                             atol=tol)
+
+
 def _integration(args):
     """The `gearjax.IntegrationOptions` of a command: `--solver`, `--rtol`, `--atol`, each given
     one replacing that field of `IntegrationOptions()`."""
@@ -680,7 +699,8 @@ def _cmd_fit(args):
     data = _load_data(args)
     opts = _integration(args)
     result = gj.fit(model, data.t, data.te, names, segments=args.segments, sigma=data.sigma,
-                    max_steps=args.max_steps, progress=True, options=opts)
+                    solver=_fit_solver(args.optimizer), max_steps=args.max_steps,
+                    progress=True, options=opts)
     json_path, png_path = gj.write_fit_report(result, args.out, data.t, data.te)
     with open(json_path) as f:
         report = json.load(f)
@@ -891,6 +911,12 @@ def build_parser():
                          "dimensionless)")
     pf.add_argument("--max-steps", type=_count(1), default=_api_default(fit, "max_steps"),
                     help="most optimiser steps")
+    pf.add_argument("--optimizer", default="levenberg-marquardt", choices=_FIT_SOLVERS,
+                    help="the optimistix least-squares solver (gearjax.fit's solver=): "
+                         "levenberg-marquardt (default: fit's default, "
+                         "optimistix.LevenbergMarquardt), indirect-levenberg-marquardt, dogleg "
+                         "or gauss-newton (optimistix.IndirectLevenbergMarquardt, .Dogleg, "
+                         ".GaussNewton at fit's default tol); --solver is the integrator")
     _add_integration_options(pf)
     pf.add_argument("--out", default="fit_out", help="output directory")
     pf.set_defaults(func=_cmd_fit)

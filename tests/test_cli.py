@@ -214,6 +214,15 @@ def test_fit_command(tmp_path):
     assert (tmp_path / "fit" / "fit.png").exists()
     assert report["provenance"]["command"] == "fit"
     assert report["provenance"]["data"] == str(csv)
+    assert report["solver"].startswith("LevenbergMarquardt(")
+    # --optimizer maps onto a solver object, recorded in the report.
+    out = _cli("fit", str(csv), "--set", "zeta=0.1", "--set", "B=3.0", "--params", "zeta,B",
+               "--optimizer", "dogleg", "--out", str(tmp_path / "fit_dogleg"))
+    assert out.returncode == 0, out.stderr[-3000:]
+    dogleg = json.loads((tmp_path / "fit_dogleg" / "fit.json").read_text())
+    assert dogleg["solver"].startswith("Dogleg(")
+    for name in ("zeta", "B"):
+        assert abs(dogleg["params"][name] - report["params"][name]) < 0.1 * report["stderr"][name]
 
 
 @pytest.mark.slow
@@ -276,6 +285,8 @@ SMALL = ["--transient", "1", "--record", "2"]
     (["sweep", "--param", "nu=1,2", "--checkpoint", "{tmp}/ck", "--no-checkpoint"],
      ["--no-checkpoint", "--checkpoint"]),
     (["fit", "{tmp}/binary.csv", "--params", ","], ["--params ','"]),
+    (["fit", "{tmp}/binary.csv", "--optimizer", "adam"],
+     ["--optimizer", "'adam'", "levenberg-marquardt", "gauss-newton"]),
     (["paper", "--record", "0"], ["--record '0'", ">= 1"]),
     (["sweep", "--param", "nu=1,2", "--record", "1", "--classify"], ["--record 1", "--classify"]),
     (["continue", "--param", "nu", "--bounds", "1,2", "--step", "-0.1"], ["--step '-0.1'"]),
