@@ -699,7 +699,7 @@ def _cmd_fit(args):
     data = _load_data(args)
     opts = _integration(args)
     result = gj.fit(model, data.t, data.te, names, segments=args.segments, sigma=data.sigma,
-                    solver=_fit_solver(args.optimizer), max_steps=args.max_steps,
+                    optimizer=_fit_solver(args.optimizer), max_steps=args.max_steps,
                     progress=True, options=opts)
     json_path, png_path = gj.write_fit_report(result, args.out, data.t, data.te)
     with open(json_path) as f:
@@ -912,7 +912,7 @@ def build_parser():
     pf.add_argument("--max-steps", type=_count(1), default=_api_default(fit, "max_steps"),
                     help="most optimiser steps")
     pf.add_argument("--optimizer", default="levenberg-marquardt", choices=_FIT_SOLVERS,
-                    help="the optimistix least-squares solver (gearjax.fit's solver=): "
+                    help="the optimistix least-squares solver (gearjax.fit's optimizer=): "
                          "levenberg-marquardt (default: fit's default, "
                          "optimistix.LevenbergMarquardt), indirect-levenberg-marquardt, dogleg "
                          "or gauss-newton (optimistix.IndirectLevenbergMarquardt, .Dogleg, "

@@ -336,11 +336,11 @@ def _check_solver(solver, tol):
     elif not isinstance(solver, optx.AbstractLeastSquaresSolver | optx.AbstractMinimiser):
         hint = ""
         if isinstance(solver, diffrax.AbstractSolver):
-            hint = ("; the integrator of the flow is set by options=IntegrationOptions("
-                    "solver=...)")
+            hint = "; a diffrax integrator is solver=, the optimiser optimizer="
         elif isinstance(solver, str):
-            hint = "; the optimizer strings are gone, pass a solver object"
-        raise ValueError(f"solver = {solver!r} is not allowed; allowed: {_ALLOWED_SOLVERS}"
+            hint = ("; the optimizer strings are gone, pass a solver object (e.g. "
+                    "optx.LevenbergMarquardt(rtol=1e-6, atol=1e-6))")
+        raise ValueError(f"optimizer = {solver!r} is not allowed; allowed: {_ALLOWED_SOLVERS}"
                          f"{hint}")
     return solver, eqx.tree_pformat(solver, width=10_000)
 
@@ -463,8 +463,8 @@ class FitResult(eqx.Module):
     - `converged`: whether the solver met its tolerance within `max_steps` and every solve
       succeeded.
     - `n_steps`, `wall_time`: work done (the solver's step count, the wall time of `fit`).
-    - `solver`: the solver that ran, as its `repr` (an optax transformation is opaque: its
-      settings are not shown).
+    - `optimizer`: the optimiser that ran, as its `repr` (an optax transformation is opaque:
+      its settings are not shown).
     - `provenance`: what made the fit (set by `fit`: the starting model's fields, the
       integration options, the fit's settings, package versions, backend, date), a
       JSON-serialisable dict (static).
@@ -487,7 +487,7 @@ class FitResult(eqx.Module):
     loss_history: np.ndarray
     converged: bool
     n_steps: int
-    solver: str = eqx.field(static=True)
+    optimizer: str = eqx.field(static=True)
     wall_time: float
     provenance: dict | None = eqx.field(default=None, static=True)
 
@@ -500,7 +500,7 @@ class FitResult(eqx.Module):
             lines.append(f"{n:<{width}}  {self.params[n]:>14.8g}  {self.stderr[n]:>11.3g}")
         lines.append(f"rss = {self.rss:.4g}, dof = {self.dof}, sigma = "
                      f"{np.sqrt(self.sigma2):.4g}, max gap = {self.max_gap:.2g}")
-        lines.append(f"{self.solver.split('(')[0]}: {self.n_steps} steps, converged = "
+        lines.append(f"{self.optimizer.split('(')[0]}: {self.n_steps} steps, converged = "
                      f"{self.converged}, {self.wall_time:.2f} s")
         return "\n".join(lines)
 
@@ -642,8 +642,8 @@ def _segment_layout(n, segments):
 def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, float] = (
         "zeta", "eta"), *, y0=None, y0_guess=None, segments: int = 1,
         continuity_weight: float = 100.0, sigma=None, bounds=None, observation="x",
-        solver=None, max_steps: int = 100, tol: float = 1e-6, progress=None,
-        options: IntegrationOptions | None = None, rtol=None, atol=None,
+        optimizer=None, max_steps: int = 100, tol: float = 1e-6, progress=None,
+        options: IntegrationOptions | None = None, solver=None, rtol=None, atol=None,
         max_segments=None) -> FitResult:
     r"""Fit model parameters (and initial states) to a transmission-error record.
 
@@ -670,15 +670,16 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
       `1 < contact_ratio < 2`; others unbounded); `None` for an open side. Bounds reaching
       outside a parameter's allowed range (`model.check()`) are refused.
     - `observation`: `"x"` (default), `"v"`, or `h(model, t, y)` vectorised over samples.
-    - `solver`: the optimiser, run by `optx.least_squares`: an optimistix least-squares solver
+    - `optimizer`: the optimiser object, run by `optx.least_squares`: an optimistix
+      least-squares solver
       (`optx.LevenbergMarquardt(rtol, atol)`, `optx.GaussNewton`, `optx.Dogleg`,
       `optx.IndirectLevenbergMarquardt`, ...), an optimistix minimiser (`optx.BFGS`, ...) of
       the loss, or an `optax.GradientTransformation` (e.g. `optax.adam(1e-2)`: the loss is
-      minimised by optax through `optx.OptaxMinimiser(solver, rtol=tol, atol=tol)`). `None`
+      minimised by optax through `optx.OptaxMinimiser(optimizer, rtol=tol, atol=tol)`). `None`
       (default): `optx.LevenbergMarquardt(rtol=tol, atol=tol)`. The solver works in the
       unknowns scaled to unit columns of the starting Jacobian, so its tolerances are in those
-      units. See `docs/fit.md` for the measurements. (The integrator is not set here but by
-      `options`.)
+      units. See `docs/fit.md` for the measurements. (The integrator is `solver`/`options`,
+      as at every entry point.)
     - `max_steps`: the solver's step budget.
     - `tol`: the tolerance of the default solver and of an optax one (optimistix's Cauchy
       criterion, relative and absolute, on the step and on the residuals); ignored for a
@@ -688,9 +689,9 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
     - `options`: an `IntegrationOptions` for the model's flow (default
       `IntegrationOptions()`: Tsit5 at rtol = atol = 1e-9); `max_steps` there is the flow's
       step budget per segment (`max_steps` here counts solver steps).
-    - `rtol`, `atol`, `max_segments`: shorthands that override the fields of `options` (None:
-      from `options`). There is no `solver` shorthand for the integrator here: `solver` is the
-      optimiser (`options=IntegrationOptions(solver=diffrax.Dopri8())` sets the integrator).
+    - `solver`, `rtol`, `atol`, `max_segments`: shorthands that override the fields of
+      `options` (None: from `options`): `solver` is the diffrax integrator, as at every entry
+      point.
 
     **Returns:** a `FitResult`.
     """
@@ -698,14 +699,15 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
     model = checked_model(model)
     check_count("max_steps", max_steps)
     _check_positive("tol", tol)
-    solver, described = _check_solver(solver, tol)
+    optimizer, described = _check_solver(optimizer, tol)
     report = _reporter(progress)
     problem, u0, (ts, te, w, layout, p_eff) = _build_problem(
         model, ts, te, params, y0=y0, y0_guess=y0_guess, segments=segments,
         continuity_weight=continuity_weight, sigma=sigma, bounds=bounds,
-        observation=observation, options=options, rtol=rtol, atol=atol,
+        observation=observation, options=options, solver=solver, rtol=rtol, atol=atol,
         max_segments=max_segments)
-    u, history, converged, steps = _run_solver(solver, u0, problem, int(max_steps), report)
+    u, history, converged, steps = _run_solver(optimizer, u0, problem, int(max_steps),
+                                               report)
     result = _finish(problem, u, history, converged, steps, described, ts, te, w, layout,
                      p_eff, time.perf_counter() - start)
     observed = observation if isinstance(observation, str) else getattr(
@@ -714,7 +716,7 @@ def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, f
         model, problem.options, entry="fit", params=list(problem.names), y0=y0,
         y0_guess=y0_guess, segments=segments, continuity_weight=continuity_weight,
         sigma=sigma if sigma is None or np.ndim(sigma) == 0 else "per sample",
-        bounds=bounds, observation=observed, solver=described, max_steps=max_steps,
+        bounds=bounds, observation=observed, optimizer=described, max_steps=max_steps,
         tol=tol, n_samples=int(ts.size),
         t_range=[float(ts[0]), float(ts[-1])]))
 
@@ -739,9 +741,10 @@ def _covariance(jac, sigma2, dtheta):
 
 def _build_problem(model, ts, te, params, *, y0=None, y0_guess=None, segments=1,
                    continuity_weight=100.0, sigma=None, bounds=None, observation="x",
-                   options=None, rtol=None, atol=None, max_segments=None):
+                   options=None, solver=None, rtol=None, atol=None, max_segments=None):
     """Check the inputs of `fit` and build its least-squares problem and starting point."""
-    opts = merge_options(options, rtol=rtol, atol=atol, max_segments=max_segments)
+    opts = merge_options(options, solver=solver, rtol=rtol, atol=atol,
+                         max_segments=max_segments)
     _check_observation(observation)
     check_count("segments", segments)
     _check_positive("continuity_weight", continuity_weight)
@@ -853,7 +856,7 @@ def _finish(problem, u, history, converged, steps, solver, ts, te, w, layout, p_
         rss=rss, dof=int(dof), sigma2=float(sigma2),
         max_gap=float(np.max(np.abs(gaps))) if gaps.size else 0.0,
         loss_history=np.asarray(history), converged=bool(converged and solves_ok),
-        n_steps=steps, solver=solver, wall_time=float(wall))
+        n_steps=steps, optimizer=solver, wall_time=float(wall))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -888,7 +891,7 @@ def write_fit_report(result: FitResult, out_dir, ts, te, *, name="fit"):
         "max_gap": result.max_gap,
         "converged": result.converged,
         "n_steps": result.n_steps,
-        "solver": result.solver,
+        "optimizer": result.optimizer,
         "wall_time_s": result.wall_time,
         "loss_history": np.asarray(result.loss_history).tolist(),
     }

@@ -214,13 +214,13 @@ def test_fit_command(tmp_path):
     assert (tmp_path / "fit" / "fit.png").exists()
     assert report["provenance"]["command"] == "fit"
     assert report["provenance"]["data"] == str(csv)
-    assert report["solver"].startswith("LevenbergMarquardt(")
+    assert report["optimizer"].startswith("LevenbergMarquardt(")
     # --optimizer maps onto a solver object, recorded in the report.
     out = _cli("fit", str(csv), "--set", "zeta=0.1", "--set", "B=3.0", "--params", "zeta,B",
                "--optimizer", "dogleg", "--out", str(tmp_path / "fit_dogleg"))
     assert out.returncode == 0, out.stderr[-3000:]
     dogleg = json.loads((tmp_path / "fit_dogleg" / "fit.json").read_text())
-    assert dogleg["solver"].startswith("Dogleg(")
+    assert dogleg["optimizer"].startswith("Dogleg(")
     for name in ("zeta", "B"):
         assert abs(dogleg["params"][name] - report["params"][name]) < 0.1 * report["stderr"][name]
 

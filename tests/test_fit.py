@@ -291,8 +291,8 @@ def test_unidentifiable_parameter_warns(back_contact_fit):
 
 def test_default_solver_recorded(back_contact_fit):
     _, result = back_contact_fit
-    assert result.solver.startswith("LevenbergMarquardt(rtol=1e-06, atol=1e-06,")
-    assert result.provenance["solver"] == result.solver
+    assert result.optimizer.startswith("LevenbergMarquardt(rtol=1e-06, atol=1e-06,")
+    assert result.provenance["optimizer"] == result.optimizer
     assert result.summary().splitlines()[-1].startswith("LevenbergMarquardt: ")
 
 
@@ -302,8 +302,8 @@ def test_user_gauss_newton(back_contact_fit):
     data, reference = back_contact_fit
     start = {n: v + 2 * reference.stderr[n] for n, v in reference.params.items()}
     result = fit(_guess_model(BACK_CONTACT), data.t, data.te, start,
-                 solver=optx.GaussNewton(rtol=1e-7, atol=1e-7))
-    assert result.solver.startswith("GaussNewton(rtol=1e-07, atol=1e-07,")
+                 optimizer=optx.GaussNewton(rtol=1e-7, atol=1e-7))
+    assert result.optimizer.startswith("GaussNewton(rtol=1e-07, atol=1e-07,")
     assert result.converged and result.n_steps < 20
     for name in BACK_CONTACT["guess"]:
         assert abs(result.params[name] - reference.params[name]) < 0.01 * reference.stderr[name]
@@ -321,9 +321,9 @@ def test_optax_adam(back_contact_fit):
     # After 60 steps it has left the back-flank contact (where eta is seen): the fit says so.
     with jax.numpy_dtype_promotion("standard"), pytest.warns(UserWarning,
                                                              match="eta not identifiable"):
-        result = _fit(BACK_CONTACT, data, solver=optax.adam(1e-2), max_steps=60)
-    assert result.solver.startswith("OptaxMinimiser(optim=GradientTransformationExtraArgs(")
-    assert result.provenance["solver"] == result.solver
+        result = _fit(BACK_CONTACT, data, optimizer=optax.adam(1e-2), max_steps=60)
+    assert result.optimizer.startswith("OptaxMinimiser(optim=GradientTransformationExtraArgs(")
+    assert result.provenance["optimizer"] == result.optimizer
     assert result.n_steps == len(result.loss_history) == 60 and not result.converged
     history = result.loss_history
     assert history[-1] < history[0], (history[0], history[-1])  # measured: 48.5 -> 27.7
@@ -334,11 +334,15 @@ def test_bad_solver():
     ts, te = _small_record()
     model = SatoModel(zeta=0.05, nu=1.5, B=3.5, B0=1.0, eta=2.0)
     for bad in ("levenberg-marquardt", diffrax.Tsit5(), optx.Newton(rtol=1e-6, atol=1e-6)):
-        with pytest.raises(ValueError, match=r"solver = .* is not allowed; allowed: None"):
-            fit(model, ts, te, ("zeta",), solver=bad)
-    with pytest.raises(ValueError, match=r"options=IntegrationOptions\(solver=\.\.\.\)"):
-        fit(model, ts, te, ("zeta",), solver=diffrax.Dopri8())
+        with pytest.raises(ValueError, match=r"optimizer = .* is not allowed; allowed: None"):
+            fit(model, ts, te, ("zeta",), optimizer=bad)
+    with pytest.raises(ValueError, match=r"a diffrax integrator is solver=, the optimiser "
+                                         r"optimizer="):
+        fit(model, ts, te, ("zeta",), optimizer=diffrax.Dopri8())
     with pytest.raises(ValueError, match=r"pass a solver object"):
+        fit(model, ts, te, ("zeta",), optimizer="adam")
+    # solver= is the integrator, as at every entry point.
+    with pytest.raises(ValueError, match=r"solver = 'adam' is not a diffrax solver"):
         fit(model, ts, te, ("zeta",), solver="adam")
 
 
@@ -363,7 +367,7 @@ def _small_record():
         (dict(params=("zeta", "zeta")), r"twice"),
         (dict(segments=0), r"segments = 0"),
         (dict(segments=15), r"segments = 15 is too many"),
-        (dict(solver="newton"), r"solver = 'newton' is not allowed"),
+        (dict(optimizer="newton"), r"optimizer = 'newton' is not allowed"),
         (dict(params=("zeta", "B"), bounds={"B": (1.0, 0.5)}), r"bounds for 'B'"),
         (dict(bounds={"B": (0.0, None)}), r"bounds names 'B', which is not fitted"),
         (dict(observation="y"), r"observation = 'y'"),

@@ -85,8 +85,8 @@ def test_provenance_of_fit():
                  options=gj.IntegrationOptions(solver=diffrax.Tsit5()))
     # The starting model (what the fit was given), not the fitted one (in res.model).
     _check_provenance(res.provenance, "fit", dict(zeta=0.1), params=["zeta"], y0=[0.5, 0.0],
-                      solver=res.solver, n_samples=40)
-    assert res.solver.startswith("LevenbergMarquardt(")
+                      optimizer=res.optimizer, n_samples=40)
+    assert res.optimizer.startswith("LevenbergMarquardt(")
 
 
 def test_sweep_provenance_and_the_list_sweep_as_xarray(tmp_path):
