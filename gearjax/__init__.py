@@ -50,6 +50,7 @@ from ._models.muller import (
     torques_to_excitation as torques_to_excitation,
 )
 from ._models.sato import SatoModel as SatoModel
+from ._newton import DampedNewton as DampedNewton
 from ._options import IntegrationOptions as IntegrationOptions
 from ._physical import SpurGearPair as SpurGearPair
 from ._plot_branch import plot_branch as plot_branch

@@ -42,16 +42,20 @@ import numpy as np
 from ._custom_types import Array, Float
 from ._integrate import check_count
 from ._models._base import AbstractGearModel, checked_model
+from ._newton import check_root_finder, root_solve
 from ._options import IntegrationOptions, merge_options
 from ._provenance import provenance
 from ._shooting import (
     ConvergenceError,
     PeriodicOrbit,
     check_shooting_options,
+    default_root_finder,
+    failed_to_inf,
     floquet_multipliers,
     linearise,
     monodromy_from_blocks,
     scaled_tol,
+    solver_name,
     with_parameter,
 )
 from ._status import Status, status_message
@@ -189,47 +193,43 @@ class _Correction(eqx.Module):
 
 @eqx.filter_jit
 def _correct(model, options, z_pred, normal, tol, max_dz, param: str, periods: int, m: int,
-             max_iter: int):
-    r"""Newton on $[R(Y, \lambda);\ n^\top (z - z_{pred})] = 0$ from $z_{pred}$.
+             max_iter: int, root_finder):
+    r"""One `root_solve` of $[R(Y, \lambda);\ n^\top (z - z_{pred})] = 0$ from $z_{pred}$.
 
-    Stops one (polishing) iteration after the residual meets the tolerance, so that the returned
-    linearisation is evaluated at the returned point. Fails when a Newton correction is larger
-    than `max_dz` (the predictor left the basin) or an integration fails.
+    Converged: the root finder succeeded within `max_iter` steps, $\|R\|_2 \le$
+    `tol` $(1 + \max|Y|)$, $|n^\top(z - z_{pred})| \le$ `tol`, every integration succeeded at
+    the returned point, and the returned point lies within `max_dz` of the predictor (else the
+    predictor left the basin or jumped to another branch). The linearisation returned is the
+    one at the returned point (evaluated once more there by `root_solve`).
     """
     n = 2 * m
+    if root_finder is None:
+        root_finder = default_root_finder(tol, n + 1)
 
-    def lin_at(z):
-        return linearise(model, options, z[:n].reshape(m, 2), periods, param, z[n],
-                         with_param=True)
+    def jac(z, args):
+        mod, opts, zp, nrm = args
+        lin = failed_to_inf(linearise(mod, opts, z[:n].reshape(m, 2), periods, param, z[n],
+                                       with_param=True))
+        value = jnp.concatenate([lin.residual, jnp.dot(nrm, z - zp)[None]])
+        J = jnp.concatenate(
+            [jnp.concatenate([lin.jac_y, lin.jac_p[:, None]], axis=1), nrm[None]], axis=0)
+        return value, J, (lin.blocks, lin.status)
 
-    def body(c):
-        z, _, k, polished, _, _, _ = c
-        lin = lin_at(z)
-        g = jnp.dot(normal, z - z_pred)
-        r = jnp.linalg.norm(lin.residual)
-        ok = lin.status == Status.SUCCESS
-        meets = ok & (r <= scaled_tol(tol, z[:n])) & (jnp.abs(g) <= tol)
-        A = jnp.concatenate(
-            [jnp.concatenate([lin.jac_y, lin.jac_p[:, None]], axis=1), normal[None]], axis=0)
-        dz = jnp.linalg.solve(A, -jnp.concatenate([lin.residual, g[None]]))
-        bad = ~ok | ~jnp.all(jnp.isfinite(dz)) | (jnp.linalg.norm(dz) > max_dz)
-        done = (meets & polished) | bad | (k >= max_iter)
-        z_new = jnp.where(done, z, z + dz)
-        return z_new, lin, k + jnp.where(done, 0, 1), meets, done, meets & ~bad, lin.status
+    def fn(z, args):
+        value, _, aux = jac(z, args)
+        return value, aux
 
-    def cond(c):
-        return ~c[4]
+    def accept(z, value):
+        return (jnp.linalg.norm(value[:n]) <= scaled_tol(tol, z[:n])) & (jnp.abs(value[n]) <= tol)
 
-    # Zeros of the linearisation's structure for the carry (eval_shape traces without compiling).
-    lin0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype),
-                                  jax.eval_shape(lin_at, z_pred))
-    f = jnp.zeros((), bool)
-    z, lin, k, _, _, converged, status = jax.lax.while_loop(
-        cond, body, (z_pred, lin0, jnp.zeros((), jnp.int32), f, f, f, jnp.zeros((), jnp.int32))
-    )
-    M = monodromy_from_blocks(lin.blocks)
-    return _Correction(z, lin.jac_y, lin.jac_p, M, lin.blocks, jnp.linalg.norm(lin.residual), k,
-                       converged, status)
+    sol = root_solve(fn, z_pred, root_finder, max_steps=max_iter, accept=accept,
+                     args=(model, options, z_pred, normal), has_aux=True, jac=jac)
+    blocks, status = sol.aux
+    near = jnp.linalg.norm(sol.value - z_pred) <= max_dz
+    converged = sol.converged & near & (status == Status.SUCCESS)
+    M = monodromy_from_blocks(blocks)
+    return _Correction(sol.value, sol.jacobian[:n, :n], sol.jacobian[:n, n], M, blocks,
+                       jnp.linalg.norm(sol.residual[:n]), sol.num_steps, converged, status)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,7 +277,7 @@ class _Continuer:
     """Holds the static options of one continuation run and the jitted corrector's arguments."""
 
     def __init__(self, model, param, periods, m, options, newton_tol, max_corrector_iter,
-                 param_weight):
+                 param_weight, root_finder=None):
         self.model = model
         self.param = param
         self.periods = periods
@@ -286,6 +286,7 @@ class _Continuer:
         self.dtype = jnp.result_type(model.nu)
         self.tol = jnp.asarray(newton_tol, self.dtype)
         self.max_iter = int(max_corrector_iter)
+        self.root_finder = root_finder
         n = 2 * m
         self.w2 = np.concatenate([np.full(n, 1.0 / m), [param_weight ** 2]])
 
@@ -293,7 +294,7 @@ class _Continuer:
         corr = _correct(self.model, self.options, jnp.asarray(z_pred, self.dtype),
                         jnp.asarray(normal, self.dtype), self.tol,
                         jnp.asarray(max_dz, self.dtype), self.param, self.periods, self.m,
-                        self.max_iter)
+                        self.max_iter, self.root_finder)
         ok = bool(corr.converged) and int(corr.status) == Status.SUCCESS
         return corr, ok
 
@@ -440,10 +441,11 @@ def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max
                 float(q.tangent @ (ct.w2 * points[0].tangent)) > 0:
             termination = "closed"
             break
-        # Step adaptation on the corrector's effort (`n_iter` counts the polishing step too).
-        if q.n_iter <= 3:
+        # Step adaptation on the corrector's effort (`n_iter`: optimistix steps, the evaluation
+        # at the predictor and the final Cauchy-test one included).
+        if q.n_iter <= 4:
             h = min(h * growth, max_step)
-        elif q.n_iter >= 6:
+        elif q.n_iter >= 7:
             h = max(h / growth, min_step)
     bar.close()
     return points, bifs, termination
@@ -476,7 +478,9 @@ def _to_branch(ct, points, bifs, bounds, termination, options, entry="continuati
         provenance=provenance(
             ct.model, options["integration"], entry=entry, param=ct.param, periods=ct.periods,
             segments=ct.m, bounds=bounds, termination=termination,
-            continuation={k: v for k, v in options.items() if k != "integration"}),
+            continuation={k: (solver_name(v, options["newton_tol"], 2 * ct.m + 1)
+                              if k == "root_finder" else v)
+                          for k, v in options.items() if k != "integration"}),
     )
 
 
@@ -520,9 +524,9 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
                  step: float = 0.01, max_steps: int = 200, min_step: float = 1e-6,
                  max_step: float | None = None, direction: int = +1, param_weight: float = 1.0,
                  options: IntegrationOptions | None = None, rtol=None, atol=None, solver=None,
-                 newton_tol: float = 1e-8, max_corrector_iter: int = 8, locate: bool = True,
-                 max_solver_steps=None, max_segments=None, refine_events=None,
-                 progress: bool = True) -> Branch:
+                 newton_tol: float = 1e-8, max_corrector_iter: int = 8, root_finder=None,
+                 locate: bool = True, max_solver_steps=None, max_segments=None,
+                 refine_events=None, progress: bool = True) -> Branch:
     r"""Pseudo-arclength continuation of a periodic orbit in one numeric model parameter.
 
     Follows the branch of period-`orbit.periods` orbits through `orbit` in the parameter
@@ -541,9 +545,11 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
     - `step`: initial pseudo-arclength step $h$ (in the metric of `param_weight`).
     - `max_steps`: maximum number of branch points.
     - `min_step`, `max_step`: limits of the adaptive step (default `max_step = 20 * step`).
-      The step grows by 1.5 after a corrector needing at most 2 Newton iterations (plus the
-      polishing one), shrinks by 1.5 after one needing 5 or more, and is halved on a failed
-      correction or when the tangent turns by more than ~25 degrees in one step.
+      The step grows by 1.5 after a corrector that took at most 4 optimistix steps (the
+      evaluation at the predictor, two Newton steps and the final one of the Cauchy test),
+      shrinks by 1.5 after one that took 7 or more, and is halved on a failed correction
+      (including one that ended further than the step from the predictor) or when the
+      tangent turns by more than ~25 degrees in one step.
     - `direction`: `+1` to start towards increasing `param`, `-1` towards decreasing.
     - `param_weight`: weight $w_\lambda$ of the parameter in the arclength metric (the state
       part has weight $1/m$ per component).
@@ -552,8 +558,15 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
     - `rtol`, `atol`, `solver`, `max_solver_steps` (the flow's `max_steps`; `max_steps` here
       counts branch points), `max_segments`, `refine_events`: shorthands that override the
       fields of `options` (None: from `options`).
-    - `newton_tol`: corrector tolerance (residual $\le$ `newton_tol` $(1 + \max|Y|)$).
-    - `max_corrector_iter`: Newton iterations per correction.
+    - `newton_tol`: corrector tolerance (residual $\le$ `newton_tol` $(1 + \max|Y|)$, and the
+      arclength condition to `newton_tol`).
+    - `max_corrector_iter`: the corrector's step budget (optimistix's `max_steps`: every
+      evaluation of the bordered system with its Jacobian counts, the one at the predictor
+      and line-search trials included).
+    - `root_finder`: the corrector's optimistix solver object (any root finder,
+      least-squares solver or minimiser, as in `find_periodic_orbit`); None:
+      `gearjax.DampedNewton` built from `newton_tol`. Recorded in `Branch.options` (the
+      object; its `repr` in the provenance) and reused by `switch_branch`.
     - `locate`: locate bifurcations by root solves (else only the branch is computed).
     - `progress`: show a tqdm progress bar (on stderr) of the branch points found out of
       `max_steps`, with the current parameter value, as `gearjax.sweep` does (default True).
@@ -579,15 +592,17 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
     periods, m = orbit.periods, orbit.segments
     check_count("max_corrector_iter", max_corrector_iter)
     check_shooting_options(periods, m, newton_tol, max_corrector_iter, integration)
+    if root_finder is not None:
+        check_root_finder(root_finder)
     max_step = _check_steps(step, max_steps, min_step, max_step)
     lam0 = float(getattr(model, param))
     bounds = _check_bounds(bounds, lam0, param, model)
     record = dict(step=step, max_steps=max_steps, min_step=min_step, max_step=max_step,
                   param_weight=param_weight, newton_tol=newton_tol,
-                  max_corrector_iter=max_corrector_iter, locate=locate,
+                  max_corrector_iter=max_corrector_iter, root_finder=root_finder, locate=locate,
                   integration=integration)
     ct = _Continuer(model, param, periods, m, integration, newton_tol, max_corrector_iter,
-                    param_weight)
+                    param_weight, root_finder)
     n = 2 * m
     z0 = np.concatenate([np.asarray(orbit.segment_states, float).reshape(-1), [lam0]])
     e = np.zeros(n + 1)
@@ -609,7 +624,7 @@ def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bou
 
 # The options of `continuation` that `switch_branch` takes by keyword besides its own.
 _SWITCH_OPTIONS = ("min_step", "max_step", "param_weight", "newton_tol", "max_corrector_iter",
-                   "locate")
+                   "root_finder", "locate")
 
 
 def _doubled_direction(bp: BifurcationPoint, blocks, m):
@@ -652,8 +667,8 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
       shorthands that override the fields of `options` (None: from `options`), as in
       `continuation`.
     - `**continuation_options`: other options of `continuation` (`min_step`, `max_step`,
-      `param_weight`, `newton_tol`, `max_corrector_iter`, `locate`; default: those of
-      `branch`).
+      `param_weight`, `newton_tol`, `max_corrector_iter`, `root_finder`, `locate`; default:
+      those of `branch`, so the branch's root finder corrects the doubled orbit too).
     - `progress`: show a progress bar, as in `continuation` (default True).
 
     **Returns:** the period-$2p$ `Branch` (with `2m` segments). The bounds are checked
@@ -672,6 +687,9 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
                          "options (options, rtol, atol, solver, max_solver_steps, "
                          "max_segments, refine_events)")
     opts.update(continuation_options)
+    opts.setdefault("root_finder", None)
+    if opts["root_finder"] is not None:
+        check_root_finder(opts["root_finder"])
     opts["integration"] = merge_options(
         branch.options["integration"] if options is None else options, solver=solver,
         rtol=rtol, atol=atol, max_steps=max_solver_steps, max_segments=max_segments,
@@ -690,13 +708,14 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
     periods, m = 2 * branch.periods, 2 * m1
     ct = _Continuer(branch.model, branch.param, periods, m, opts["integration"],
                     opts["newton_tol"],
-                    opts["max_corrector_iter"], opts["param_weight"])
+                    opts["max_corrector_iter"], opts["param_weight"], opts["root_finder"])
     n = 2 * m
     lam = bp.param_value
     bounds = _check_bounds(bounds, lam, branch.param, checked_model(branch.model))
     # Segment transition matrices at the bifurcation, for the period-p system.
     ct1 = _Continuer(branch.model, branch.param, branch.periods, m1, opts["integration"],
-                     opts["newton_tol"], opts["max_corrector_iter"], opts["param_weight"])
+                     opts["newton_tol"], opts["max_corrector_iter"], opts["param_weight"],
+                     opts["root_finder"])
     z1 = np.concatenate([bp.segment_states.reshape(-1), [lam]])
     e1 = np.zeros(2 * m1 + 1)
     e1[-1] = 1.0

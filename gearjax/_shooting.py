@@ -38,6 +38,8 @@ default `rtol = atol = 1e-9` of `IntegrationOptions`.
 """
 
 import dataclasses
+import math
+import re
 import warnings
 
 import equinox as eqx
@@ -49,6 +51,7 @@ import numpy as np
 from ._custom_types import Array, Bool, Float, Int
 from ._integrate import _advance_to, _start, check_count
 from ._models._base import AbstractGearModel, checked_model
+from ._newton import DampedNewton, check_root_finder, root_solve
 from ._options import IntegrationOptions, merge_options
 from ._provenance import provenance
 from ._status import Status, raise_if_failed
@@ -194,11 +197,11 @@ class PeriodicOrbit(eqx.Module):
     - `multipliers`: Floquet multipliers (complex eigenvalues of $M$), decreasing modulus.
     - `stable`: all $|\mu| < 1$ (asymptotically stable as a fixed point of the $pT$-map).
     - `residual`: 2-norm of the shooting residual at the returned states.
-    - `history`: residual norm before each Newton iteration and after the last, padded with NaN
-      (to a multiple of 64 entries, at least `max_iter + 1`; `newton_history` is the trimmed
-      version).
-    - `n_iter`: Newton iterations performed (including the final polishing step).
-    - `converged`: residual below `newton_tol * (1 + max|Y|)`.
+    - `n_iter`: the root finder's step count (optimistix's `num_steps`: every evaluation of
+      the residual with its Jacobian, the one at the guess and rejected line-search trials
+      included).
+    - `converged`: the root finder reports success within `max_iter` steps *and* the
+      residual is below `newton_tol * (1 + max|Y|)`.
     - `status`: integration status (`gearjax.Status`) of the last flow evaluation.
     - `periods`: $p$, the orbit's period in mesh periods (static).
     - `segments`: $m$, the number of shooting segments (static).
@@ -214,7 +217,6 @@ class PeriodicOrbit(eqx.Module):
     multipliers: Array
     stable: Bool[Array, ""]
     residual: Float[Array, ""]
-    history: Float[Array, " iterations"]
     n_iter: Int[Array, ""]
     converged: Bool[Array, ""]
     status: Int[Array, ""]
@@ -227,100 +229,48 @@ class PeriodicOrbit(eqx.Module):
         """The orbit's period $pT = 2\\pi p/\\nu$."""
         return self.periods * self.model.period
 
-    @property
-    def newton_history(self) -> np.ndarray:
-        """The residual norms of the Newton iteration (host only, NaN padding removed)."""
-        h = np.asarray(self.history)
-        return h[: int(self.n_iter) + 1]
-
 
 # ---------------------------------------------------------------------------------------------
-# Damped Newton
+# Newton (through `gearjax._newton.root_solve`)
 
 
-class _NewtonState(eqx.Module):
-    Y: Float[Array, "m 2"]  # accepted iterate
-    lin: _Linearisation  # linearisation at Y
-    delta: Float[Array, "m 2"]  # Newton direction from Y
-    alpha: Float[Array, ""]  # current damping factor
-    k: Int[Array, ""]  # accepted Newton iterations
-    halvings: Int[Array, ""]
-    history: Float[Array, " iterations"]
-    converged: Bool[Array, ""]
-    polishing: Bool[Array, ""]
-    done: Bool[Array, ""]
+def default_root_finder(tol, n: int):
+    """The package's default Newton for a system of `n` unknowns at tolerance `tol`.
 
-
-_MAX_HALVINGS = 8
-
-
-def _history_size(max_iter: int) -> int:
-    # Rounded up so that different `max_iter` (a traced value) share one compilation.
-    return 64 * ((max_iter + 64) // 64)
-
-
-def _newton(model, options, Y0, tol, periods: int, max_iter, history_size: int):
-    """Damped Newton on the multiple-shooting residual; pure and jit/vmap-compatible.
-
-    Backtracking halves the step until the residual norm decreases (at most `_MAX_HALVINGS`
-    times; a failed flow counts as no decrease). Once the residual meets the tolerance one more
-    full Newton step is tried and kept only if it lowers the residual further (it brings the
-    state down to the integration accuracy at the cost of one Jacobian).
-
-    Written as a single `while_loop` whose body evaluates the linearisation once, at a trial
-    point, and then accepts it or halves the step: the flow and its Jacobian are traced once,
-    which keeps compilation short.
+    `DampedNewton(rtol=tol, atol=tol / sqrt(n))`: optimistix's own test (max-norm of the
+    residual below `atol`) then implies the 2-norm acceptance test `scaled_tol`. `tol` may be
+    a traced array (one compilation for every `newton_tol`).
     """
-    dtype = Y0.dtype
-    zero_i = jnp.zeros((), jnp.int32)
-    false = jnp.zeros((), bool)
-    # A dummy linearisation with infinite residual: the first trial (Y0 itself) is accepted.
-    n = Y0.size
-    dummy = _Linearisation(jnp.full((n,), jnp.inf, dtype), jnp.eye(n, dtype=dtype),
-                           jnp.zeros((n,), dtype), jnp.zeros((Y0.shape[0], 2, 2), dtype),
-                           zero_i)
-    init = _NewtonState(Y0, dummy, jnp.zeros_like(Y0), jnp.zeros((), dtype), -jnp.ones_like(zero_i),
-                        zero_i, jnp.full((history_size,), jnp.nan, dtype), false, false, false)
+    return DampedNewton(rtol=tol, atol=tol / math.sqrt(n))
 
-    def cond(s):
-        return ~s.done
 
-    def body(s):
-        first = s.k < 0
-        Yt = s.Y + s.alpha * s.delta
-        lt = linearise(model, options, Yt, periods)
-        r_old = jnp.linalg.norm(s.lin.residual)
-        rt = jnp.linalg.norm(lt.residual)
-        good = (lt.status == Status.SUCCESS) & jnp.isfinite(rt)
-        accepted = first | (good & (rt < (1 - 1e-4 * s.alpha) * r_old))
-        Y = jnp.where(accepted, Yt, s.Y)
-        lin = jax.tree_util.tree_map(lambda a, b: jnp.where(accepted, a, b), lt, s.lin)
-        k = jnp.where(accepted, s.k + 1, s.k)
-        r = jnp.linalg.norm(lin.residual)
-        history = jnp.where(accepted, s.history.at[k].set(r), s.history)
-        converged = (lin.status == Status.SUCCESS) & (s.converged | (r <= scaled_tol(tol, Y)))
-        halvings = jnp.where(accepted, 0, s.halvings + 1)
-        # Stop: after the polishing trial (accepted or not), when the line search is exhausted,
-        # on an integration failure at the first point, or out of iterations.
-        exhausted = halvings > _MAX_HALVINGS
-        done = s.polishing | exhausted | (first & ~good) | (k >= max_iter)
-        delta = jnp.linalg.solve(lin.jac_y, -lin.residual).reshape(Y.shape)
-        delta = jnp.where(jnp.all(jnp.isfinite(delta)), delta, jnp.zeros_like(delta))
-        delta = jnp.where(accepted, delta, s.delta)
-        alpha = jnp.where(accepted, jnp.ones_like(s.alpha), s.alpha / 2)
-        polishing = converged & accepted
-        return _NewtonState(Y, lin, delta, alpha, k, halvings, history, converged, polishing,
-                            done)
-
-    final = jax.lax.while_loop(cond, body, init)
-    return final.Y, final.lin, final.k, final.history, final.converged
+def failed_to_inf(lin: _Linearisation) -> _Linearisation:
+    """An integration failure is an infinite residual: a rejected trial for a line search."""
+    ok = lin.status == Status.SUCCESS
+    return dataclasses.replace(lin, residual=jnp.where(ok, lin.residual, jnp.inf))
 
 
 @eqx.filter_jit
-def _shoot(model, options, Y0, tol, periods: int, max_iter, history_size: int):
-    Y, lin, k, history, converged = _newton(model, options, Y0, tol, periods, max_iter,
-                                            history_size)
-    M = monodromy_from_blocks(lin.blocks)
+def _shoot(model, options, Y0, tol, periods: int, max_iter: int, root_finder):
+    m = Y0.shape[0]
+    if root_finder is None:
+        root_finder = default_root_finder(tol, Y0.size)
+
+    def jac(y, args):
+        mod, opts = args
+        lin = failed_to_inf(linearise(mod, opts, y.reshape(m, 2), periods))
+        return lin.residual, lin.jac_y, (lin.blocks, lin.status)
+
+    def fn(y, args):
+        value, _, aux = jac(y, args)
+        return value, aux
+
+    sol = root_solve(fn, Y0.reshape(-1), root_finder, max_steps=max_iter,
+                     accept=lambda y, r: jnp.linalg.norm(r) <= scaled_tol(tol, y),
+                     args=(model, options), has_aux=True, jac=jac)
+    Y = sol.value.reshape(m, 2)
+    blocks, status = sol.aux
+    M = monodromy_from_blocks(blocks)
     mu = floquet_multipliers(M)
     return PeriodicOrbit(
         model=model,
@@ -329,13 +279,12 @@ def _shoot(model, options, Y0, tol, periods: int, max_iter, history_size: int):
         monodromy=M,
         multipliers=mu,
         stable=jnp.all(jnp.abs(mu) < 1),
-        residual=jnp.linalg.norm(lin.residual),
-        history=history,
-        n_iter=k,
-        converged=converged & (lin.status == Status.SUCCESS),
-        status=lin.status,
+        residual=sol.residual_norm,
+        n_iter=sol.num_steps,
+        converged=sol.converged & (status == Status.SUCCESS),
+        status=status,
         periods=periods,
-        segments=Y.shape[0],
+        segments=m,
     )
 
 
@@ -386,8 +335,9 @@ def _as_guess(y0_guess, segments):
 def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
                         segments: int = 1, options: IntegrationOptions | None = None,
                         rtol=None, atol=None, solver=None, newton_tol: float = 1e-8,
-                        max_iter: int = 50, max_steps=None, max_segments=None,
-                        refine_events=None, throw: bool = True) -> PeriodicOrbit:
+                        max_iter: int = 50, root_finder=None, max_steps=None,
+                        max_segments=None, refine_events=None,
+                        throw: bool = True) -> PeriodicOrbit:
     r"""Find a period-`periods` orbit by (multiple) shooting with Newton's method.
 
     Solves $\varphi_{0 \to pT}(y) = y$, $T = 2\pi/\nu$, for the state $y$ on the stroboscopic
@@ -404,9 +354,15 @@ def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
     rectangular stiffness happen at fixed times, where the transition map is the identity. See
     the module documentation and `docs/shooting.md`.
 
-    The Newton iteration is damped (backtracking on the residual norm) and ends when
-    $\|R\|_2 \le$ `newton_tol` $\cdot (1 + \max|Y|)$, followed by one polishing step that is
-    kept only if it lowers the residual.
+    The root solve is `optx.root_find` (through `gearjax._newton.root_solve`) with
+    `root_finder`, by default `gearjax.DampedNewton` (Newton with a backtracking Armijo line
+    search; a failed integration is a rejected trial) at `rtol = newton_tol`,
+    `atol = newton_tol / sqrt(2m)`. It stops on optimistix's Cauchy test (a small last step
+    and a small residual, so the last accepted point is one Newton step past the first point
+    that meets the tolerance), and the orbit is `converged` when optimistix reports success
+    and $\|R\|_2 \le$ `newton_tol` $\cdot (1 + \max|Y|)$ at the returned states. Every
+    solver sees the Jacobian above (forward mode) through a custom JVP, so any optimistix
+    root finder, least-squares solver or minimiser may be passed.
 
     **Arguments:**
 
@@ -421,17 +377,26 @@ def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
     - `rtol`, `atol`, `solver`, `max_steps`, `max_segments`, `refine_events`: shorthands that
       override the fields of `options` of the same name (None: from `options`).
     - `newton_tol`: Newton tolerance; keep it well above the integration tolerances.
-    - `max_iter`: maximum number of Newton iterations.
+    - `max_iter`: the root finder's step budget (optimistix's `max_steps`: every evaluation
+      of the residual and its Jacobian counts, line-search trials included; one compilation
+      per value).
+    - `root_finder`: an optimistix solver object (`optx.AbstractRootFinder`, e.g.
+      `optx.Newton(rtol, atol)`; `optx.AbstractLeastSquaresSolver`, e.g.
+      `optx.LevenbergMarquardt(rtol, atol)`, `optx.Dogleg`; or `optx.AbstractMinimiser`);
+      None: `gearjax.DampedNewton` built from `newton_tol`. Its own `rtol`/`atol` decide when
+      it stops; `newton_tol` still decides `converged`.
     - `throw`: raise `ConvergenceError` (Newton did not converge) or `SolveFailedError` (an
       integration failed) on the host; with `throw=False` read `converged` and `status`.
 
     **Returns:** a `PeriodicOrbit` (state, monodromy matrix, Floquet multipliers, stability,
-    residual, Newton history, convergence flag, status).
+    residual, root-finder step count, convergence flag, status).
     """
     model = checked_model(model)
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
                          max_segments=max_segments, refine_events=refine_events)
     check_shooting_options(periods, segments, newton_tol, max_iter, opts)
+    if root_finder is not None:
+        check_root_finder(root_finder)
     guess, full = _as_guess(y0_guess, segments)
     if not np.all(np.isfinite(guess)):
         raise ValueError(f"y0_guess = {guess.tolist()} is not finite; allowed: finite states")
@@ -447,21 +412,31 @@ def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
         if int(st) != Status.SUCCESS and throw:
             raise_if_failed(st, "find_periodic_orbit (integrating the initial guess)")
     orbit = _shoot(model, opts, Y0, jnp.asarray(newton_tol, dtype), int(periods),
-                   jnp.asarray(max_iter, jnp.int32), _history_size(int(max_iter)))
+                   int(max_iter), root_finder)
     if throw:
         if int(orbit.status) != Status.SUCCESS:
             raise_if_failed(orbit.status, "find_periodic_orbit")
         if not bool(orbit.converged):
             raise ConvergenceError(
                 f"find_periodic_orbit: Newton did not converge in {int(orbit.n_iter)} "
-                f"iterations (periods={periods}, segments={segments}): residual "
-                f"{float(orbit.residual):.3e} > newton_tol * (1 + max|Y|) = "
-                f"{newton_tol * (1 + float(jnp.max(jnp.abs(orbit.segment_states)))):.3e}; "
-                f"history {np.array2string(orbit.newton_history, precision=2)}. Try a better "
+                f"steps of max_iter = {max_iter} (periods={periods}, segments={segments}, "
+                f"root_finder={solver_name(root_finder, newton_tol, 2 * segments)}): residual "
+                f"{float(orbit.residual):.3e} against newton_tol * (1 + max|Y|) = "
+                f"{newton_tol * (1 + float(jnp.max(jnp.abs(orbit.segment_states)))):.3e}. "
+                "Try a better "
                 "guess (e.g. a Poincare point of a simulation), more segments for an unstable "
                 "orbit, or a looser newton_tol. Use throw=False to get the unconverged result."
             )
     return dataclasses.replace(orbit, provenance=provenance(
         model, opts, entry="find_periodic_orbit", y0_guess=guess, periods=periods,
-        segments=segments, newton_tol=newton_tol, max_iter=max_iter))
+        segments=segments, newton_tol=newton_tol, max_iter=max_iter,
+        root_finder=solver_name(root_finder, newton_tol, 2 * segments)))
+
+
+def solver_name(root_finder, newton_tol: float, n: int) -> str:
+    """The root finder as provenance records it: its `repr` (for None, the default's)."""
+    if root_finder is None:
+        root_finder = default_root_finder(float(newton_tol), n)
+    text = " ".join(repr(root_finder).split())
+    return re.sub(r"\(\s+", "(", re.sub(r",?\s+\)", ")", text))
 

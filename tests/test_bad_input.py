@@ -168,7 +168,7 @@ def orbit():
     return gj.PeriodicOrbit(
         model=MODEL, y0=Y0, segment_states=Y0[None], monodromy=0.5 * eye,
         multipliers=jnp.full(2, 0.5 + 0j), stable=jnp.array(True), residual=jnp.array(0.0),
-        history=jnp.zeros(64), n_iter=jnp.array(1), converged=jnp.array(True),
+        n_iter=jnp.array(1), converged=jnp.array(True),
         status=jnp.array(0), periods=1, segments=1,
     )
 

@@ -26,6 +26,7 @@ import diffrax
 import jax.numpy as jnp
 import matplotlib
 import numpy as np
+import optimistix as optx
 import pytest
 from reference import period as ref_period
 from reference_tangent import refine_orbit, sato_monodromy, sato_period_map
@@ -198,6 +199,25 @@ def test_fold_confirmed_by_brute_force(fold_branches):
     assert np.linalg.norm(below[-1] - f.y) > 2.5
 
 
+def test_user_root_finder(fold_branches):
+    """A corrector passed by the user is used (provenance, step counts) and lands on the same
+    branch points as the default: the re-corrected start and the first point (corrected on the
+    same hyperplane) agree to 1e-9; `switch_branch` would reuse it from `Branch.options`."""
+    model = gj.SatoModel(nu=0.55, **FOLD_SET)
+    br = fold_branches[0]
+    lm = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-10)
+    orbit = find_periodic_orbit(model, br.states[0], options=OPTIONS)
+    mine = continuation(model, "nu", orbit, (0.5, 0.55), step=0.01, direction=-1, max_steps=2,
+                        options=OPTIONS, root_finder=lm, locate=False, progress=False)
+    assert mine.options["root_finder"] is lm
+    assert mine.provenance["continuation"]["root_finder"].startswith(
+        "LevenbergMarquardt(rtol=1e-10")
+    np.testing.assert_allclose(mine.segment_states[:2], br.segment_states[:2], rtol=0,
+                               atol=1e-9)
+    np.testing.assert_allclose(mine.params[:2], br.params[:2], rtol=0, atol=1e-9)
+    assert not np.array_equal(mine.newton_iters[:2], br.newton_iters[:2])
+
+
 def test_parameter_derivative_in_nu(fold_branches):
     """dy*/dnu from the branch tangent (AD of the flow in nu, moving period and breakpoints)
     against central differences of orbits found independently at nu +- h."""
@@ -239,6 +259,10 @@ def test_period_doubling_located(pd_branches):
         assert not np.any(br.stable[: p.index + 1]) and np.all(br.stable[p.index + 1:])
         assert_liouville(br)
         values.append(p.param_value)
+        # The default corrector, recorded by repr in the provenance.
+        assert br.options["root_finder"] is None
+        assert br.provenance["continuation"]["root_finder"].startswith(
+            "DampedNewton(rtol=1e-08, atol=5.77350269")  # atol = newton_tol / sqrt(2m + 1)
     assert abs(values[0] - values[1]) < 1e-6
 
 
@@ -293,9 +317,13 @@ def test_switch_to_period_two_and_next_doubling(pd_branches, period_two):
 # Options and plotting
 
 
-def test_option_checks(fold_branches):
+def test_option_checks(fold_branches, pd_branches):
     model = gj.SatoModel(nu=0.55, **FOLD_SET)
     orbit = find_periodic_orbit(model, [4.2, 2.5], options=OPTIONS)
+    with pytest.raises(ValueError, match="root_finder = 'newton' is not an optimistix solver"):
+        continuation(model, "nu", orbit, (0.5, 0.6), root_finder="newton")
+    with pytest.raises(ValueError, match="root_finder = .*Tsit5.* is not an optimistix solver"):
+        switch_branch(pd_branches[0], 0, root_finder=SOLVER)
     with pytest.raises(ValueError, match="param = 'omega'"):
         continuation(model, "omega", orbit, (0.5, 0.6))
     with pytest.raises(ValueError, match="stiffness"):  # a static field is not a parameter

@@ -73,7 +73,7 @@ def _orbit(model):
     z = jnp.zeros((), jnp.float64)
     return gj.PeriodicOrbit(model=model, y0=jnp.zeros(2), segment_states=jnp.zeros((1, 2)),
                             monodromy=jnp.eye(2), multipliers=jnp.zeros(2, jnp.complex128),
-                            stable=jnp.asarray(True), residual=z, history=jnp.zeros(64),
+                            stable=jnp.asarray(True), residual=z,
                             n_iter=jnp.zeros((), jnp.int32), converged=jnp.asarray(True),
                             status=jnp.zeros((), jnp.int32), periods=1, segments=1)
 

@@ -67,9 +67,9 @@ def test_linear_closed_form(periods, segments, theta):
     assert orbit.periods == periods and orbit.segments == segments
     expected = linear_steady_state(zeta, nu, B, B0, k, theta)
     np.testing.assert_allclose(np.asarray(orbit.y0), expected, rtol=0, atol=1e-9)
-    # The affine map converges in one Newton step (+ the polishing one).
-    hist = orbit.newton_history
-    assert hist.shape == (int(orbit.n_iter) + 1,) and hist[-1] < 1e-12 and hist[0] > 0.1
+    # The affine map converges in one Newton step: three optimistix steps (the guess, the Newton
+    # point, and the evaluation after the second, zero, step that passes the Cauchy test).
+    assert int(orbit.n_iter) == 3 and float(orbit.residual) < 1e-12
     # Segment states are on the closed-form orbit too.
     pT = periods * 2 * math.pi / nu
     for i, y in enumerate(np.asarray(orbit.segment_states)):
@@ -197,22 +197,90 @@ def test_period_two_orbit_returns_to_itself():
     np.testing.assert_allclose(float(orbit.period), 2 * T, rtol=1e-15)
 
 
-def test_history_and_damping():
+def test_damped_newton_from_far():
+    """From the zero state (residual 2.4) the default damped Newton reaches the unstable orbit
+    of the reference (tests/reference_tangent.py), the scipy period map's own fixed point."""
     model = gj.SatoModel(zeta=0.08, stiffness="trapezoidal", **PAPER)
     orbit = find_periodic_orbit(model, [0.0, 0.0], options=OPTIONS)
-    h = orbit.newton_history
-    assert bool(orbit.converged)
-    assert np.all(np.isfinite(h)) and h[-1] <= 1e-8 * (1 + np.max(np.abs(orbit.y0)))
-    assert np.all(np.diff(h) < 0)  # the damped iteration decreases the residual monotonically
-    assert np.all(np.isnan(np.asarray(orbit.history)[len(h):]))
+    assert bool(orbit.converged) and int(orbit.status) == 0
+    assert float(orbit.residual) <= 1e-8 * (1 + np.max(np.abs(orbit.y0)))
+    assert 3 <= int(orbit.n_iter) < 50
+    params = dict(zeta=0.08, stiffness="trapezoidal", **PAPER)
+    y_ref, residual = refine_orbit(sato_period_map(params), np.asarray(orbit.y0), 0.0,
+                                   2 * math.pi / PAPER["nu"])
+    assert residual < 1e-10 and np.max(np.abs(y_ref - np.asarray(orbit.y0))) < 1e-8
+    assert "DampedNewton(rtol=1e-08" in orbit.provenance["root_finder"]
 
 
 def test_not_converged_raises_or_flags():
     model = gj.SatoModel(zeta=0.08, stiffness="trapezoidal", **PAPER)
     with pytest.raises(ConvergenceError, match="did not converge"):
         find_periodic_orbit(model, [3.0, 3.0], max_iter=1, options=OPTIONS)
+    # Out of budget is a flag with throw=False, not an exception (optimistix's throw=False).
     orbit = find_periodic_orbit(model, [3.0, 3.0], max_iter=1, options=OPTIONS, throw=False)
-    assert not bool(orbit.converged) and int(orbit.n_iter) <= 1
+    assert not bool(orbit.converged) and int(orbit.n_iter) == 1
+    # The same solve with a budget of 2 steps (the guess and one Newton step from it) is still
+    # far from the orbit: not converged either.
+    orbit = find_periodic_orbit(model, [-1.0, 0.5], max_iter=2, options=OPTIONS, throw=False)
+    assert not bool(orbit.converged) and int(orbit.n_iter) == 2
+    assert float(orbit.residual) > 1e-8
+
+
+def test_user_root_finder():
+    """A root finder passed by the user is the one used (its step counts differ and the
+    provenance names it), and optimistix's Newton and Levenberg-Marquardt find the orbit of
+    the default damped Newton to 1e-9."""
+    model = gj.SatoModel(zeta=0.08, stiffness="trapezoidal", **PAPER)
+    default = find_periodic_orbit(model, [-1.0, 0.5], options=OPTIONS)
+    orbits = {name: find_periodic_orbit(model, [-1.0, 0.5], options=OPTIONS, root_finder=rf)
+              for name, rf in (("Newton", optx.Newton(rtol=1e-9, atol=1e-9)),
+                               ("LevenbergMarquardt", optx.LevenbergMarquardt(1e-9, 1e-9)))}
+    for name, orbit in orbits.items():
+        assert bool(orbit.converged)
+        assert orbit.provenance["root_finder"].startswith(name + "(rtol=1e-09")
+        np.testing.assert_allclose(np.asarray(orbit.y0), np.asarray(default.y0), rtol=0,
+                                   atol=1e-9)
+        np.testing.assert_allclose(np.asarray(orbit.monodromy), np.asarray(default.monodromy),
+                                   rtol=0, atol=1e-8)
+    # Levenberg-Marquardt's trust region takes more (cheaper to reject) trial steps.
+    assert int(orbits["LevenbergMarquardt"].n_iter) > int(default.n_iter)
+    for bad in ("newton", optx.Newton, diffrax.Tsit5()):
+        with pytest.raises(ValueError, match="root_finder = .* is not an optimistix solver"):
+            find_periodic_orbit(model, [-1.0, 0.5], options=OPTIONS, root_finder=bad)
+
+
+def test_root_solve_any_solver_and_final_state():
+    """`root_solve` on a closed form: the root of (y0^2 + y1 - 2, y0 - y1^3) is (1, 1), with
+    Jacobian [[2, 1], [1, -3]]. Every kind of optimistix solver works through its custom JVP
+    (a reverse-mode minimiser, BFGS, included). Canary on optimistix's internals: for the
+    Gauss-Newton family the residual, Jacobian and aux at the solution are read from the final
+    solver state (no second evaluation, no second copy of the flow to compile); None here
+    would mean that optimistix changed its state layout."""
+    from gearjax._newton import _final_from_state, root_solve
+
+    def fn(y, c):
+        return jnp.stack([y[0] ** 2 + y[1] - c, y[0] - y[1] ** 3]), jnp.sum(y)
+
+    y0, c = jnp.array([1.3, 0.4]), jnp.array(2.0)
+    for solver in (gj.DampedNewton(1e-12, 1e-12), optx.LevenbergMarquardt(1e-12, 1e-12),
+                   optx.Dogleg(1e-12, 1e-12), optx.Newton(1e-12, 1e-12),
+                   optx.BFGS(1e-12, 1e-12)):
+        sol = root_solve(fn, y0, solver, max_steps=200, args=c, has_aux=True,
+                         accept=lambda y, f: jnp.linalg.norm(f) < 1e-10)
+        assert bool(sol.converged), solver
+        np.testing.assert_allclose(np.asarray(sol.value), [1.0, 1.0], atol=1e-9)
+        np.testing.assert_allclose(np.asarray(sol.jacobian), [[2.0, 1.0], [1.0, -3.0]],
+                                   atol=1e-8)
+        assert abs(float(sol.aux) - 2.0) < 1e-9 and float(sol.residual_norm) < 1e-10
+    for solver, fast in ((gj.DampedNewton(1e-12, 1e-12), True),
+                         (optx.LevenbergMarquardt(1e-12, 1e-12), True),
+                         (optx.Newton(1e-12, 1e-12), False)):
+        sol = optx.root_find(fn, solver, y0, c, has_aux=True)
+        final = _final_from_state(solver, sol, y0, fn, c)
+        assert (final is not None) == fast, solver
+        if fast:
+            np.testing.assert_allclose(np.asarray(final[1]), np.asarray(fn(sol.value, c)[0]),
+                                       atol=1e-15)
 
 
 def test_option_checks():

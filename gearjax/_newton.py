@@ -1,0 +1,273 @@
+r"""The package's one Newton entry point: root finding through optimistix, forward-mode Jacobians.
+
+Shooting (`_shooting.py`), the continuation corrector (`_continuation.py`) and the curves of
+`_curves.py` all solve a square system $F(y) = 0$ whose evaluation integrates the gear flow.
+`root_solve` hands it to any optimistix root finder, least-squares solver or minimiser
+(`optx.root_find(..., throw=False)`) and returns a `RootSolution`: the solution, the residual
+and the Jacobian *at the solution*, a convergence flag and the step count.
+
+**Forward mode only, one Jacobian per step.** The flow is a `lax.while_loop` (event location,
+adaptive steps), which has no reverse mode; optimistix's Newton-type solvers differentiate
+`fn` with `jax.linearize`, which does work through a `while_loop` but by partial evaluation:
+the linearised function re-runs the whole loop, primal and tangent, for every direction it is
+applied to, and it cannot be transposed (so `optx.Dogleg`, `optx.BFGS`, `options={"jac":
+"bwd"}` fail on it). `root_solve` therefore gives `fn` a custom JVP whose tangent is a matrix
+product with the Jacobian `jac(y)`, computed once per evaluation by `jax.jacfwd` (or by the
+caller's own structured forward-mode Jacobian, e.g. the per-segment transition matrices of
+multiple shooting). Every optimistix solver then sees an ordinary differentiable function:
+`jax.linearize` costs one `jac` call, the linear map is transposable, and reverse-mode solvers
+work too. (Measured costs in `docs/shooting.md`, section "Newton: optimistix".)
+
+**Convergence** is `result == successful` (optimistix's own termination: its Cauchy test on the
+step and the residual, within `max_steps`) *and* the caller's `accept(y, f)` test on the
+residual at the returned point (e.g. $\|F\|_2 \le \mathrm{tol}\,(1 + \max|y|)$). A solve that
+runs out of steps or diverges is reported by `converged = False`, never raised.
+"""
+
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import optimistix as optx
+
+from ._custom_types import Array, Bool, Float, Int
+
+__all__ = ["DampedNewton", "RootSolution", "check_root_finder", "root_solve"]
+
+
+def _silent(**kwargs):
+    del kwargs
+
+
+class DampedNewton(optx.AbstractGaussNewton):
+    r"""Newton's method with a backtracking (Armijo) line search: gearjax's default root finder.
+
+    Each step solves $J\,\delta = -F$ (a QR solve, so a singular $J$ gives the least-squares
+    step instead of a failure) and halves the step until
+    $\tfrac12\|F(y + \alpha\delta)\|^2 \le (1 - 2c\alpha)\,\tfrac12\|F(y)\|^2$, $c$ = `slope`
+    (a failed integration gives $F = \infty$, so it is a rejected trial). Every trial costs one
+    function evaluation with its Jacobian and counts as one optimistix step. It is
+    `optx.AbstractGaussNewton` with `optx.NewtonDescent` and `optx.BacktrackingArmijo`, so for
+    a square system it is Newton's method; it stops on optimistix's Cauchy test (the last
+    accepted step is below `atol + rtol * |y|` and the residual below `atol`, componentwise in
+    `norm`).
+
+    **Arguments:**
+
+    - `rtol`, `atol`: the termination tolerances.
+    - `norm`: the norm of the termination test (default `optx.max_norm`).
+    - `slope`: the Armijo constant $c \in (0, 1)$ (default `1e-4`, the classical value: any
+      real decrease is accepted).
+    - `linear_solver`: the lineax solver of the Newton system (default
+      `lx.AutoLinearSolver(well_posed=None)`, QR).
+    """
+
+    rtol: float
+    atol: float
+    norm: Callable
+    descent: optx.NewtonDescent
+    search: optx.BacktrackingArmijo
+    verbose: Callable
+
+    def __init__(self, rtol: float, atol: float, norm: Callable = optx.max_norm,
+                 slope: float = 1e-4,
+                 linear_solver: lx.AbstractLinearSolver = lx.AutoLinearSolver(well_posed=None)):
+        self.rtol = rtol
+        self.atol = atol
+        self.norm = norm
+        self.descent = optx.NewtonDescent(linear_solver=linear_solver)
+        self.search = optx.BacktrackingArmijo(decrease_factor=0.5, slope=slope)
+        self.verbose = _silent
+
+
+_SOLVER_TYPES = (optx.AbstractRootFinder, optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)
+
+
+def check_root_finder(root_finder, name: str = "root_finder"):
+    """`root_finder` unchanged if it is an optimistix solver object, else a ValueError."""
+    if not isinstance(root_finder, _SOLVER_TYPES):
+        raise ValueError(
+            f"{name} = {root_finder!r} is not an optimistix solver; allowed: None (the default "
+            "gearjax.DampedNewton) or an instance of optx.AbstractRootFinder (e.g. "
+            "optx.Newton), optx.AbstractLeastSquaresSolver (e.g. optx.LevenbergMarquardt, "
+            "optx.GaussNewton, optx.Dogleg) or optx.AbstractMinimiser")
+    return root_finder
+
+
+class RootSolution(eqx.Module):
+    """The result of `root_solve`.
+
+    **Fields:**
+
+    - `value`: the returned point $y$.
+    - `residual`: $F(y)$ at that point.
+    - `jacobian`: $\\partial F/\\partial y$ there, shape `(F.size, y.size)`.
+    - `aux`: the auxiliary output of `fn` there (None without `has_aux`).
+    - `converged`: optimistix reports success and `accept(y, F(y))` holds.
+    - `result`: optimistix's `RESULTS` of the solve.
+    - `num_steps`: optimistix's step count (`sol.stats["num_steps"]`; for the Gauss-Newton
+      family every trial point of the line search or trust region is a step).
+    - `residual_norm`: $\\|F(y)\\|_2$.
+    """
+
+    value: Any
+    residual: Float[Array, " n"]
+    jacobian: Float[Array, "n k"]
+    aux: Any
+    converged: Bool[Array, ""]
+    result: optx.RESULTS
+    num_steps: Int[Array, ""]
+    residual_norm: Float[Array, ""]
+
+
+def _with_jacobian(fn, jac, static_args):
+    """`fn(y, args) -> (f, aux)` whose JVP in `y` is the product with `jac(y, args)`.
+
+    `args` is the array part of the caller's `args` (`static_args` the rest). A derivative
+    with respect to `args` (optimistix's implicit adjoint, a user differentiating the solve)
+    is the forward-mode JVP of `fn` in `args`, evaluated only when asked for (symbolic zeros).
+    """
+
+    def full(y, dyn):
+        return fn(y, eqx.combine(dyn, static_args))
+
+    @jax.custom_jvp
+    def f(y, dyn):
+        return full(y, dyn)
+
+    def f_jvp(primals, tangents):
+        y, dyn = primals
+        ty, tdyn = tangents
+        value, J, aux = jac(y, eqx.combine(dyn, static_args))
+        if _is_zero(ty):
+            t_value = jnp.zeros_like(value)
+        else:
+            t_value = J @ ty
+        if not all(_is_zero(t) for t in jax.tree_util.tree_leaves(tdyn, is_leaf=_is_zero)):
+            tdyn = jax.tree_util.tree_map(
+                lambda t, p: jnp.zeros_like(p) if _is_zero(t) else t, tdyn, dyn,
+                is_leaf=_is_zero)
+            _, t_args = jax.jvp(lambda d: full(y, d)[0], (dyn,), (tdyn,))
+            t_value = t_value + t_args
+        return (value, aux), (t_value, jax.tree_util.tree_map(_zero_tangent, aux))
+
+    f.defjvp(f_jvp, symbolic_zeros=True)
+    return f
+
+
+def _is_zero(t):
+    return isinstance(t, jax.custom_derivatives.SymbolicZero)
+
+
+def _zero_tangent(x):
+    x = jnp.asarray(x)
+    if jnp.issubdtype(x.dtype, jnp.inexact):
+        return jnp.zeros_like(x)
+    return jnp.zeros(x.shape, jax.dtypes.float0)
+
+
+def root_solve(fn, y0, solver, *, max_steps: int, accept: Callable, args=None,
+               has_aux: bool = False, jac: Callable | None = None) -> RootSolution:
+    r"""Solve $F(y) = 0$ with an optimistix solver, forward-mode Jacobians, no exceptions.
+
+    **Arguments:**
+
+    - `fn`: $F$, `fn(y, args) -> f` (or `(f, aux)` with `has_aux`); `y0` and `f` are 1-D
+      arrays (square or not: least-squares solvers accept both).
+    - `y0`: the initial guess, a 1-D floating array.
+    - `solver`: any optimistix root finder, least-squares solver or minimiser (see
+      `check_root_finder`), e.g. `DampedNewton(rtol, atol)`, `optx.Newton(rtol, atol)`,
+      `optx.LevenbergMarquardt(rtol, atol)`.
+    - `max_steps`: optimistix's step budget (a Python int: one compilation per value).
+    - `accept`: `accept(y, f) -> bool array`, the caller's residual test at the returned
+      point, e.g. `lambda y, f: jnp.linalg.norm(f) <= tol * (1 + jnp.max(jnp.abs(y)))`.
+    - `args`: passed to `fn` and `jac` (a pytree; its arrays may be traced or
+      differentiated: the derivative in them is the forward-mode JVP of `fn`).
+    - `has_aux`: whether `fn` returns `(f, aux)`.
+    - `jac`: optional `jac(y, args) -> (f, J, aux)` (`aux` None without `has_aux`), the value
+      and its Jacobian by forward mode; default `jax.jacfwd` of `fn`. It defines the
+      derivative every solver sees (see the module documentation). `RootSolution`'s
+      residual, Jacobian and aux at the returned point are read from the final solver state
+      for the Gauss-Newton family (`DampedNewton`, `optx.LevenbergMarquardt`,
+      `optx.GaussNewton`, `optx.Dogleg`: their returned point is the last evaluated one) and
+      come from one more `jac` evaluation for other solvers (e.g. `optx.Newton`, whose last
+      step is not evaluated).
+
+    **Returns:** a `RootSolution`. Call inside `jit`; nothing is raised on failure
+    (`throw=False`): read `converged` and `result`. A non-finite trial point is given an
+    infinite residual without calling `jac`; a solve that ends on one returns `y0`.
+    """
+    check_root_finder(solver)
+    if has_aux:
+        fn_aux = fn
+    else:
+        def fn_aux(y, a):
+            return fn(y, a), None
+    if jac is None:
+        def jac(y, a):
+            J, (value, aux) = jax.jacfwd(lambda yy: _dup(fn_aux(yy, a)), has_aux=True)(y)
+            return value, J, aux
+
+    def safe_jac(y, a):
+        # A non-finite trial point (a diverged step) is not handed to `jac` (an integration
+        # from NaN runs to its step limit): it has an infinite residual, a rejected trial.
+        finite = jnp.all(jnp.isfinite(y))
+        value, J, aux = jac(jnp.where(finite, y, y0), a)
+        return jnp.where(finite, value, jnp.inf), J, aux
+
+    def safe_fn(y, a):
+        value, _, aux = safe_jac(y, a)
+        return value, aux
+
+    dyn_args, static_args = eqx.partition(args, eqx.is_array)
+    f = _with_jacobian(safe_fn, safe_jac, static_args)
+    sol = optx.root_find(f, solver, y0, dyn_args, has_aux=True, max_steps=max_steps,
+                         throw=False)
+    final = _final_from_state(solver, sol, y0, safe_fn, args)
+    if final is None:
+        y = jnp.where(jnp.all(jnp.isfinite(sol.value)), sol.value, y0)
+        value, J, aux = safe_jac(y, args)
+    else:
+        y, value, J, aux = final
+    ok = sol.result == optx.RESULTS.successful
+    converged = ok & jnp.all(jnp.isfinite(value)) & accept(y, value)
+    return RootSolution(value=y, residual=value, jacobian=J, aux=aux if has_aux else None,
+                        converged=converged, result=sol.result,
+                        num_steps=jnp.asarray(sol.stats["num_steps"], jnp.int32),
+                        residual_norm=jnp.linalg.norm(value))
+
+
+def _final_from_state(solver, sol, y0, fn, args):
+    """`(y, F(y), J(y), aux(y))` read from the final state of a Gauss-Newton-family solve.
+
+    The returned `y` of `optx.AbstractGaussNewton` solvers is the last *accepted* point, and
+    their state holds the residual, the Jacobian operator (here a product with the matrix of
+    `jac`, so `as_matrix` is exact and costs no evaluation) and the aux there: reading them
+    saves one more evaluation of `jac` and, above all, a second copy of the flow in the
+    compiled program (compile time). The state's layout is optimistix's internal one
+    (`_GaussNewtonState.f_info`, `.aux`); anything unexpected returns None and `root_solve`
+    evaluates `jac` instead (`tests/test_shooting.py` checks that the fast path is taken).
+    """
+    if not isinstance(solver, optx.AbstractGaussNewton):
+        return None
+    try:
+        state = sol.state[0] if isinstance(sol.state, tuple) else sol.state
+        value = state.f_info.residual
+        J = state.f_info.jac.as_matrix()
+        _, aux = state.aux
+    except (AttributeError, IndexError, TypeError, ValueError):
+        return None
+    value_struct, aux_struct = jax.eval_shape(fn, y0, args)
+    if (jax.eval_shape(lambda: value) != value_struct
+            or J.shape != (value.size, y0.size)
+            or jax.tree_util.tree_structure(aux) != jax.tree_util.tree_structure(aux_struct)):
+        return None
+    return sol.value, value, J, aux
+
+
+def _dup(out):
+    value, aux = out
+    return value, (value, aux)
