@@ -129,13 +129,16 @@ class Branch:
     - `arclength`: cumulative pseudo-arclength, `(n,)`.
     - `tangents`: unit tangents in $z = (Y, \\lambda)$, `(n, 2m + 1)`.
     - `fold_test`, `pd_test`: $\\det(M - I)$ and $\\det(M + I)$, `(n,)`.
-    - `residuals`, `newton_iters`: the corrector's final residual and iteration count.
+    - `residuals`, `newton_iters`: the corrector's final residual and its root finder's step
+      count (optimistix's `num_steps`).
     - `bifurcations`: list of `BifurcationPoint`, in the order met along the branch.
     - `model`: the model (other parameters) of the branch; `periods`, `segments`, `bounds`.
     - `termination`: why the continuation stopped (`"bounds"`, `"max_steps"`, `"min_step"`,
       `"closed"`).
     - `options`: the continuation options (reused by `switch_branch`), a dict; its
-      `"integration"` entry is the `IntegrationOptions` of the branch.
+      `"integration"` entry is the `IntegrationOptions` of the branch, its `"root_finder"`
+      entry the corrector's optimistix solver (None: the default `DampedNewton`; the
+      provenance records it by `repr`).
     - `provenance`: what made the branch (the model's fields, the integration options, the
       continuation's settings, package versions, backend, date), a JSON-serialisable dict,
       set by `continuation` and `switch_branch`.

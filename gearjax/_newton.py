@@ -42,18 +42,52 @@ def _silent(**kwargs):
     del kwargs
 
 
+class _SearchState(eqx.Module):
+    step_size: Float[Array, ""]
+
+
+class ResidualArmijo(optx.AbstractSearch):
+    r"""Backtracking Armijo on $\tfrac12\|F\|^2$ that also accepts any trial whose residual is
+    already below `atol` (max-norm).
+
+    At the integration's noise floor the residual cannot decrease any more, so a pure Armijo
+    search rejects every confirming step and the solve runs out of steps without ever passing
+    optimistix's Cauchy test; a trial inside the tolerance is a solution and is accepted.
+    """
+
+    atol: float
+    slope: float = 1e-4
+    decrease_factor: float = 0.5
+
+    def init(self, y, f_info_struct):
+        del y, f_info_struct
+        return _SearchState(jnp.array(1.0))
+
+    def step(self, first_step, y, y_eval, f_info, f_eval_info, state):
+        y_diff = jax.tree_util.tree_map(lambda a, b: a - b, y_eval, y)
+        predicted = f_info.compute_grad_dot(y_diff)
+        decrease = f_eval_info.as_min() - f_info.as_min()
+        armijo = (decrease <= self.slope * predicted) & (predicted <= 0)
+        small = optx.max_norm(f_eval_info.residual) < self.atol
+        accept = first_step | armijo | small
+        step_size = jnp.where(accept, 1.0, self.decrease_factor * state.step_size)
+        step_size = step_size.astype(state.step_size.dtype)
+        return step_size, accept, optx.RESULTS.successful, _SearchState(step_size)
+
+
 class DampedNewton(optx.AbstractGaussNewton):
     r"""Newton's method with a backtracking (Armijo) line search: gearjax's default root finder.
 
     Each step solves $J\,\delta = -F$ (a QR solve, so a singular $J$ gives the least-squares
     step instead of a failure) and halves the step until
     $\tfrac12\|F(y + \alpha\delta)\|^2 \le (1 - 2c\alpha)\,\tfrac12\|F(y)\|^2$, $c$ = `slope`
-    (a failed integration gives $F = \infty$, so it is a rejected trial). Every trial costs one
-    function evaluation with its Jacobian and counts as one optimistix step. It is
-    `optx.AbstractGaussNewton` with `optx.NewtonDescent` and `optx.BacktrackingArmijo`, so for
-    a square system it is Newton's method; it stops on optimistix's Cauchy test (the last
-    accepted step is below `atol + rtol * |y|` and the residual below `atol`, componentwise in
-    `norm`).
+    (a failed integration gives $F = \infty$, so it is a rejected trial), or until the trial's
+    residual is below `atol` (a trial at the integration's noise floor is a solution even when
+    it does not decrease the residual). Every trial costs one function evaluation with its
+    Jacobian and counts as one optimistix step. It is `optx.AbstractGaussNewton` with
+    `optx.NewtonDescent` and that search, so for a square system it is Newton's method; it
+    stops on optimistix's Cauchy test (the last accepted step is below `atol + rtol * |y|`
+    and the residual below `atol`, in `norm`).
 
     **Arguments:**
 
@@ -69,7 +103,7 @@ class DampedNewton(optx.AbstractGaussNewton):
     atol: float
     norm: Callable
     descent: optx.NewtonDescent
-    search: optx.BacktrackingArmijo
+    search: ResidualArmijo
     verbose: Callable
 
     def __init__(self, rtol: float, atol: float, norm: Callable = optx.max_norm,
@@ -79,7 +113,7 @@ class DampedNewton(optx.AbstractGaussNewton):
         self.atol = atol
         self.norm = norm
         self.descent = optx.NewtonDescent(linear_solver=linear_solver)
-        self.search = optx.BacktrackingArmijo(decrease_factor=0.5, slope=slope)
+        self.search = ResidualArmijo(atol=atol, slope=slope)
         self.verbose = _silent
 
 

@@ -38,6 +38,7 @@ default `rtol = atol = 1e-9` of `IntegrationOptions`.
 """
 
 import dataclasses
+import functools
 import math
 import re
 import warnings
@@ -436,7 +437,20 @@ def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
 def solver_name(root_finder, newton_tol: float, n: int) -> str:
     """The root finder as provenance records it: its `repr` (for None, the default's)."""
     if root_finder is None:
-        root_finder = default_root_finder(float(newton_tol), n)
+        return _default_repr(float(newton_tol), int(n))
+    try:
+        return _solver_repr(root_finder)
+    except TypeError:  # unhashable (array fields): not cached
+        return _solver_repr.__wrapped__(root_finder)
+
+
+@functools.lru_cache(maxsize=64)
+def _default_repr(newton_tol: float, n: int) -> str:
+    return _solver_repr.__wrapped__(default_root_finder(newton_tol, n))
+
+
+@functools.lru_cache(maxsize=64)
+def _solver_repr(root_finder) -> str:
+    # Cached: equinox's pretty-printer takes ~9 ms, as long as a whole shooting solve.
     text = " ".join(repr(root_finder).split())
     return re.sub(r"\(\s+", "(", re.sub(r",?\s+\)", ")", text))
-
