@@ -203,7 +203,8 @@ def _correct(model, options, z_pred, normal, tol, max_dz, param: str, periods: i
     `tol` $(1 + \max|Y|)$, $|n^\top(z - z_{pred})| \le$ `tol`, every integration succeeded at
     the returned point, and the returned point lies within `max_dz` of the predictor (else the
     predictor left the basin or jumped to another branch). The linearisation returned is the
-    one at the returned point (evaluated once more there by `root_solve`).
+    one at the returned point (`root_solve` reads it from the final state of a Gauss-Newton
+    family solver, or evaluates it once more there).
     """
     n = 2 * m
     if root_finder is None:
