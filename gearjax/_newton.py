@@ -294,7 +294,7 @@ def _final_from_state(solver, sol, y0, fn, args):
         _, aux = state.aux
     except (AttributeError, IndexError, TypeError, ValueError):
         return None
-    value_struct, aux_struct = jax.eval_shape(fn, y0, args)
+    value_struct, aux_struct = eqx.filter_eval_shape(fn, y0, args)
     if (jax.eval_shape(lambda: value) != value_struct
             or J.shape != (value.size, y0.size)
             or jax.tree_util.tree_structure(aux) != jax.tree_util.tree_structure(aux_struct)):
