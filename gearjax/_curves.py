@@ -58,6 +58,7 @@ from ._grazing import (
     shooting_residual,
 )
 from ._models._base import AbstractGearModel, checked_model
+from ._newton import check_root_finder
 from ._options import IntegrationOptions, merge_options
 from ._provenance import provenance
 from ._shooting import ConvergenceError, floquet_multipliers, linearise, monodromy_from_blocks
@@ -238,35 +239,35 @@ class _CurveCorrection(eqx.Module):
 
 @eqx.filter_jit
 def _correct(model, options, u_pred, normal, border, tol, max_du, kind: str, names: tuple,
-             periods: int, m: int, max_iter: int, solver):
-    """Newton (optimistix) on $[F(u);\\ n^\\top(u - u_{pred})] = 0$ from $u_{pred}$."""
-    import optimistix as optx
+             periods: int, m: int, max_iter: int, root_finder):
+    """Newton (`_newton.root_solve`, optimistix) on $[F(u);\ n^\top(u - u_{pred})] = 0$ from
+    $u_{pred}$; `root_finder` None: the package default (`DampedNewton`)."""
+    from ._newton import root_solve
+    from ._shooting import default_root_finder
+
+    n = 2 * m
+    if root_finder is None:
+        root_finder = default_root_finder(tol, u_pred.shape[0])
 
     def G(u, _):
-        F, _st = _system(model, options, u, border, kind, names, periods, m)
-        return jnp.concatenate([F, jnp.dot(normal, u - u_pred)[None]])
+        F, st = _system(model, options, u, border, kind, names, periods, m)
+        F = jnp.where(st == Status.SUCCESS, F, jnp.inf)
+        return jnp.concatenate([F, jnp.dot(normal, u - u_pred)[None]]), st
 
-    sol = optx.root_find(G, solver, u_pred, max_steps=max_iter, throw=False,
-                         options={"jac": "fwd"})
+    def accept(u, g):
+        return ((jnp.linalg.norm(g[:-1]) <= tol * (1 + jnp.max(jnp.abs(u[:n]))))
+                & (jnp.abs(g[-1]) <= tol))
+
+    sol = root_solve(G, u_pred, root_finder, max_steps=max_iter, accept=accept, has_aux=True)
     u = sol.value
-
-    def F_only(uu):
-        F, st = _system(model, options, uu, border, kind, names, periods, m)
-        return F, st
-
-    jac, (F, status) = jax.jacfwd(lambda uu: (lambda r: (r[0], r))(F_only(uu)),
-                                  has_aux=True)(u)
-    n = 2 * m
     mod = replace_fields(model, names, u[n + _n_extra(kind):])
     lin = linearise(mod, options, u[:n].reshape(m, 2), periods)
     A = _test_matrix(lin.jac_y, m, kind) if kind not in _GRAZING_WHICH else lin.jac_y
-    g = jnp.dot(normal, u - u_pred)
-    res = jnp.linalg.norm(F)
-    status = jnp.maximum(status, lin.status)
-    ok = ((status == Status.SUCCESS) & jnp.all(jnp.isfinite(u)) & jnp.isfinite(res)
-          & (res <= tol * (1 + jnp.max(jnp.abs(u[:n])))) & (jnp.abs(g) <= tol)
+    status = jnp.maximum(sol.aux, lin.status)
+    ok = (sol.converged & (status == Status.SUCCESS) & jnp.all(jnp.isfinite(u))
           & (jnp.linalg.norm(u - u_pred) <= max_du))
-    return _CurveCorrection(u, jac, lin.blocks, A, res, sol.stats["num_steps"], ok, status)
+    return _CurveCorrection(u, sol.jacobian[:-1], lin.blocks, A,
+                            jnp.linalg.norm(sol.residual[:-1]), sol.num_steps, ok, status)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -497,9 +498,11 @@ def _run(tr: _Tracer, p_start, bounds, step, max_steps, min_step, max_step, loca
                 float(q.tangent @ (tr.w2 * points[0].tangent)) > 0:
             termination = "closed"
             break
-        if q.n_iter <= 3:
+        # Step adaptation on the corrector's effort (optimistix's step count, which counts the
+        # confirming evaluation too: the thresholds of `continuation`).
+        if q.n_iter <= 4:
             h = min(h * growth, max_step)
-        elif q.n_iter >= 6:
+        elif q.n_iter >= 7:
             h = max(h / growth, min_step)
     bar.close()
     return points, specials, termination
@@ -571,17 +574,15 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
     - `options`, `rtol`, `atol`, `solver`: the integration options (default: the branch's).
     - `newton_tol`: corrector tolerance (default: the branch's).
     - `max_corrector_iter`: Newton iterations per correction.
-    - `root_finder`: an optimistix root finder or least-squares solver for the corrector
-      (default: `optimistix.GaussNewton` at `rtol = atol = newton_tol`, i.e. Newton's method; the
-      Jacobian is forward-mode AD); convergence is judged by the residual, as in
-      `continuation`.
+    - `root_finder`: the corrector's optimistix solver object (any root finder, least-squares
+      solver or minimiser, e.g. `optx.Newton(rtol, atol)`; default: the branch's, else the
+      package's `DampedNewton`), run by `optx.root_find` with forward-mode Jacobians (see
+      `gearjax/_newton.py`); convergence is judged by the residual, as in `continuation`.
     - `locate`: locate codimension-two points.
     - `progress`: show a progress bar.
 
     **Returns:** a `BifurcationCurve`.
     """
-    import optimistix as optx
-
     from ._continuation import BifurcationPoint, Branch, _check_param, _check_steps
 
     if not isinstance(branch, Branch):
@@ -612,11 +613,9 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
     if not (isinstance(tol, (int, float)) and 0 < tol < 1):
         raise ValueError(f"newton_tol = {tol!r} is out of range; allowed: 0 < newton_tol < 1")
     if root_finder is None:
-        root_finder = optx.GaussNewton(rtol=tol, atol=tol)
-    elif not isinstance(root_finder, (optx.AbstractRootFinder, optx.AbstractLeastSquaresSolver,
-                                      optx.AbstractMinimiser)):
-        raise ValueError(f"root_finder = {root_finder!r}; allowed: an optimistix root finder, "
-                         "least-squares solver or minimiser")
+        root_finder = branch.options.get("root_finder")
+    if root_finder is not None:
+        check_root_finder(root_finder)
     names = (branch.param, param)
     lam2 = float(getattr(model, param))
     b1 = branch.bounds if branch_bounds is None else branch_bounds
@@ -663,7 +662,8 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
     settings = dict(point=dict(kind=kind, index=int(bp.index), param_value=bp.param_value),
                     step=step, max_steps=max_steps, min_step=min_step, max_step=max_step,
                     direction=direction, param_weights=weights, newton_tol=tol,
-                    max_corrector_iter=max_corrector_iter, root_finder=repr(root_finder),
+                    max_corrector_iter=max_corrector_iter,
+                    root_finder=repr(root_finder) if root_finder is not None else None,
                     locate=locate)
     return BifurcationCurve(
         kind=kind, params=names, values=values, states=U[:, :2].copy(),

@@ -204,17 +204,23 @@ class GrazingSolve(eqx.Module):
 
 @eqx.filter_jit
 def locate_grazing(model, options, w0, name: str, periods: int, m: int, which: int, tol,
-                   max_iter: int, solver) -> GrazingSolve:
-    """Newton (optimistix) on the square grazing system with the one free field `name`."""
-    import optimistix as optx
+                   max_iter: int, root_finder) -> GrazingSolve:
+    """Newton (`_newton.root_solve`, optimistix) on the square grazing system with the one free
+    field `name`; `root_finder` None: the package default (`DampedNewton`)."""
+    from ._newton import root_solve
+    from ._shooting import default_root_finder
+
+    n = w0.shape[0]
+    if root_finder is None:
+        root_finder = default_root_finder(tol, n)
 
     def fn(w, _):
-        r, _st = grazing_system(model, options, w, (name,), periods, m, which)
-        return r
+        return grazing_system(model, options, w, (name,), periods, m, which)
 
-    sol = optx.root_find(fn, solver, w0, max_steps=max_iter, throw=False,
-                         options={"jac": "fwd"})
-    r, st = grazing_system(model, options, sol.value, (name,), periods, m, which)
-    res = jnp.linalg.norm(r)
-    ok = (st == 0) & jnp.isfinite(res) & (res <= tol * (1 + jnp.max(jnp.abs(sol.value))))
-    return GrazingSolve(sol.value, res, ok, sol.stats["num_steps"], st)
+    def accept(w, r):
+        return jnp.linalg.norm(r) <= tol * (1 + jnp.max(jnp.abs(w[:2 * m])))
+
+    sol = root_solve(fn, w0, root_finder, max_steps=max_iter, accept=accept, has_aux=True)
+    status = sol.aux
+    return GrazingSolve(sol.value, jnp.linalg.norm(sol.residual),
+                        sol.converged & (status == 0), sol.num_steps, status)
