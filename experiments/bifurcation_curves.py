@@ -105,10 +105,11 @@ def continue_seeds(found, max_steps, step):
                 print(f"{bp.kind} at nu = {bp.param_value:.6f}: {e}")
                 continue
             curves.append(c)
+            specials = [(s.kind, s.crossed, {k: round(v, 6) for k, v in s.values.items()})
+                        for s in c.special_points]
             print(f"{c.kind} curve from nu = {bp.param_value:.6f}, B = {float(br.model.B)}, "
                   f"direction {direction:+d}: {len(c)} points, {c.termination}, "
-                  f"{time.perf_counter() - t:.1f} s; special points "
-                  f"{[(s.kind, s.crossed, {k: round(v, 6) for k, v in s.values.items()}) for s in c.special_points]}")
+                  f"{time.perf_counter() - t:.1f} s; special points {specials}")
     return curves
 
 

@@ -55,7 +55,6 @@ from ._grazing import (
     grazing_system,
     orbit_minimum,
     replace_fields,
-    shooting_residual,
 )
 from ._models._base import AbstractGearModel, checked_model
 from ._newton import check_root_finder

@@ -18,7 +18,6 @@ but the closed-form case runs in the slow suite.
 """
 
 import diffrax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 from reference_orbits import linear_grazing_B, linear_grazing_time, linear_minimum, orbit_check
