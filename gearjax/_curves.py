@@ -120,7 +120,10 @@ class BifurcationCurve:
     - `states`: the orbit's state on the section $t \\equiv 0 \\pmod{pT}$, `(n, 2)`.
     - `segment_states`: the shooting states, `(n, m, 2)`.
     - `multipliers`: Floquet multipliers, `(n, 2)` complex, decreasing modulus.
-    - `stable`: `(n,)`, the orbit's stability (all $|\\mu| < 1$).
+    - `stable`: `(n,)`, the orbit's stability apart from the critical multiplier: all other
+      $|\\mu| < 1$ (on a fold or period-doubling curve the multiplier at $\\pm 1$ is left out;
+      on a grazing curve all count). Where it is False the bifurcation happens on an unstable
+      orbit and is not seen in a forward simulation.
     - `grazing_times`: for a grazing curve the time on the orbit where it touches the contact
       boundary, `(n,)` (in $[0, pT)$); None otherwise.
     - `arclength`: cumulative pseudo-arclength, `(n,)`.
@@ -507,6 +510,17 @@ def _run(tr: _Tracer, p_start, bounds, step, max_steps, min_step, max_step, loca
     return points, specials, termination
 
 
+def _stable(mu, kind):
+    """All multipliers inside the unit circle, the critical one (+1 on a fold curve, -1 on a
+    period-doubling curve) left out."""
+    mu = np.asarray(mu)
+    keep = np.ones(mu.shape, bool)
+    if kind in (FOLD, PERIOD_DOUBLING):
+        target = 1.0 if kind == FOLD else -1.0
+        keep[np.arange(mu.shape[0]), np.argmin(np.abs(mu - target), axis=1)] = False
+    return np.all(np.where(keep, np.abs(mu) < 1, True), axis=1)
+
+
 @eqx.filter_jit
 def _test_matrix_at(model, options, u, kind: str, names: tuple, periods: int, m: int):
     n = 2 * m
@@ -667,7 +681,7 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
     return BifurcationCurve(
         kind=kind, params=names, values=values, states=U[:, :2].copy(),
         segment_states=U[:, :n].reshape(-1, m, 2), multipliers=mu,
-        stable=np.all(np.abs(mu) < 1, axis=1), grazing_times=grazing_times,
+        stable=_stable(mu, kind), grazing_times=grazing_times,
         arclength=np.array([p.s for p in points]), special_points=specials,
         termination=termination, model=model, periods=periods, segments=m,
         bounds=dict(zip(names, all_bounds)),
