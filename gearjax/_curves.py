@@ -242,7 +242,7 @@ class _CurveCorrection(eqx.Module):
 @eqx.filter_jit
 def _correct(model, options, u_pred, normal, border, tol, max_du, kind: str, names: tuple,
              periods: int, m: int, max_iter: int, root_finder):
-    """Newton (`_newton.root_solve`, optimistix) on $[F(u);\ n^\top(u - u_{pred})] = 0$ from
+    r"""Newton (`_newton.root_solve`, optimistix) on $[F(u);\ n^\top(u - u_{pred})] = 0$ from
     $u_{pred}$; `root_finder` None: the package default (`DampedNewton`)."""
     from ._newton import root_solve
     from ._shooting import default_root_finder
