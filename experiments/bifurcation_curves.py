@@ -149,6 +149,16 @@ def crossings(curve, nu):
     return out
 
 
+def _unique(values, tol=1e-5):
+    """Sorted values, those within `tol` of the previous one dropped (a curve drawn twice,
+    from two seeds, crosses a column once)."""
+    out = []
+    for b in sorted(values):
+        if not out or b - out[-1] > tol:
+            out.append(b)
+    return out
+
+
 def measures(curves, nus, Bs, code, period, sep):
     """How the curves bound the map's regions (see the module docstring)."""
     periodic = (code == int(gj.Regime.PERIODIC))
@@ -156,21 +166,19 @@ def measures(curves, nus, Bs, code, period, sep):
     pd = [c for c in curves if c.kind == "period_doubling"]
     pairs = agree = 0
     for i, nu in enumerate(nus):
-        for c in pd:
-            for b in crossings(c, nu):
-                j = np.searchsorted(Bs, b)
-                if 0 < j < len(Bs):
-                    lo, hi = (i, j - 1), (i, j)
-                    pairs += 1
-                    p = {periodic[lo] and period[lo], periodic[hi] and period[hi]}
-                    agree += p == {1, 2}
+        for b in _unique(b for c in pd for b in crossings(c, nu)):
+            j = np.searchsorted(Bs, b)
+            if 0 < j < len(Bs):
+                lo, hi = (i, j - 1), (i, j)
+                pairs += 1
+                p = {periodic[lo] and period[lo], periodic[hi] and period[hi]}
+                agree += p == {1, 2}
     res["period_doubling"] = dict(pairs=pairs, period1_vs_period2=agree,
                                   fraction=agree / pairs if pairs else None)
     gs = [c for c in curves if c.kind == "grazing_separation"]
     near_n = near_ok = col_n = col_ok = 0
     for i, nu in enumerate(nus):
-        bs = sorted(b for c in gs for b in crossings(c, nu))
-        bs = [b for k, b in enumerate(bs) if k == 0 or b - bs[k - 1] > 1e-6]
+        bs = _unique(b for c in gs for b in crossings(c, nu))
         if len(bs) != 1:
             continue
         want = Bs > bs[0]
