@@ -24,7 +24,8 @@ over the range of docs/regime_map_200.png: nu in [1, 3], B in [0.5, 4].
      to the curve and over the whole column.
 
 Writes OUT/curves.png (the map with the curves), OUT/curves.json (the curves' special points
-and the measures) and the curves themselves (OUT/curves.npz).
+and the measures), the curves themselves (OUT/curves.npz) and the map (OUT/map.npz: regime
+code, period and min x per cell).
 """
 
 import argparse
@@ -259,6 +260,8 @@ def main(argv=None):
         provenance=curves[0].provenance if curves else None)
     with open(os.path.join(args.out, "curves.json"), "w") as f:
         json.dump(summary, f, indent=1, default=float)
+    np.savez(os.path.join(args.out, "map.npz"), nu=nus, B=Bs, code=code, period=period,
+             min_x=mx.reshape(shape))
     np.savez(os.path.join(args.out, "curves.npz"),
              **{f"{k}_{c.kind}_{name}": c.values[name]
                 for k, c in enumerate(curves) for name in c.params})
