@@ -198,9 +198,13 @@ def test_fold_curves_meet_at_a_cusp_and_are_folds_on_the_reference(fold_curves):
         # Folds exist only where the orbit separates: above the linear grazing curve.
         assert cusp.values["B"] > linear_grazing_B(cusp.values["nu"], ZETA, K0, B0)
         for i, vals in _check_points(c):
+            # At a fold the orbit is not hyperbolic (M - I is singular): Newton on the
+            # reference's period map drifts along the null direction (measured: 8e-5 from a
+            # residual of 1e-12), so the package's own state is checked: the reference flow
+            # closes on it and its finite-difference multiplier there is +1.
             p = _sato_params(c.model, **vals)
-            ref = orbit_check("sato", p, c.states[i], periods=1, refine=True)
-            assert np.max(np.abs(ref.y0 - c.states[i])) < 1e-7
+            ref = orbit_check("sato", p, c.states[i], periods=1)
+            assert ref.closure < 1e-8, (i, vals, ref.closure)
             mu = ref.multipliers[np.argmin(np.abs(ref.multipliers - 1))]
             assert abs(mu - 1.0) < 1e-6, (i, vals, ref.multipliers)
 
