@@ -16,9 +16,9 @@ over the range of docs/regime_map_200.png: nu in [1, 3], B in [0.5, 4].
    from its last recorded Poincaré point (128 samples a period, `gj.advance`): the cell shows
    tooth separation where it is negative.
 4. **How well the curves bound the map** (measured, written to OUT/curves.json):
-   - across the period-doubling curve: where it crosses a grid column (nu fixed), the two cells
-     on either side (nearest B below and above): the fraction of such pairs that are period 1 on
-     one side and period 2 on the other;
+   - across the period-doubling curve: where it crosses a grid column (nu fixed), the cells k
+     = 1, 2, 3 cells below and above it: the fraction of such pairs that are period 1 on one
+     side and period 2 on the other (and what the other pairs are);
    - the tooth-separation grazing curve: in every column it crosses once, the cells above it
      should separate and those below not: the fraction of cells that agree, over the cells next
      to the curve and over the whole column.
@@ -162,20 +162,30 @@ def _unique(values, tol=1e-5):
 
 def measures(curves, nus, Bs, code, period, sep):
     """How the curves bound the map's regions (see the module docstring)."""
-    periodic = (code == int(gj.Regime.PERIODIC))
     res = {}
     pd = [c for c in curves if c.kind == "period_doubling"]
-    pairs = agree = 0
-    for i, nu in enumerate(nus):
-        for b in _unique(b for c in pd for b in crossings(c, nu)):
-            j = np.searchsorted(Bs, b)
-            if 0 < j < len(Bs):
-                lo, hi = (i, j - 1), (i, j)
+    # Right at the curve a multiplier is near -1 and the transient decays slowly, so the cells
+    # are compared at k = 1, 2, 3 cells on either side of each crossing.
+    by_offset = {}
+    for k in (1, 2, 3):
+        pairs = agree = 0
+        seen = {}
+        for i, nu in enumerate(nus):
+            for b in _unique(b for c in pd for b in crossings(c, nu)):
+                j = int(np.searchsorted(Bs, b))  # Bs[j - 1] < b <= Bs[j]
+                lo, hi = j - k, j - 1 + k
+                if lo < 0 or hi >= len(Bs):
+                    continue
                 pairs += 1
-                p = {periodic[lo] and period[lo], periodic[hi] and period[hi]}
-                agree += p == {1, 2}
-    res["period_doubling"] = dict(pairs=pairs, period1_vs_period2=agree,
-                                  fraction=agree / pairs if pairs else None)
+                cells = tuple(gj.regime_label(int(code[i, jj]), int(period[i, jj]))
+                              for jj in (lo, hi))
+                seen[cells] = seen.get(cells, 0) + 1
+                agree += set(cells) == {"period 1", "period 2"}
+        by_offset[k] = dict(pairs=pairs, period1_vs_period2=agree,
+                            fraction=agree / pairs if pairs else None,
+                            pairs_seen={f"{a} | {b}": n for (a, b), n in
+                                        sorted(seen.items(), key=lambda kv: -kv[1])[:6]})
+    res["period_doubling"] = by_offset
     gs = [c for c in curves if c.kind == "grazing_separation"]
     near_n = near_ok = col_n = col_ok = 0
     for i, nu in enumerate(nus):
