@@ -1,6 +1,8 @@
 """The experiments that write docs/paper_claims.md and docs/realistic_gears.md, at a tiny size.
 
-Marked slow (each compiles several sweeps); `.ci/run` runs them after the default suite.
+Marked slow (each compiles several sweeps); `.ci/run` runs them after the default suite. The
+measures of experiments/bifurcation_curves.py (docs/bifurcation_curves.md) are checked on a
+synthetic map, in the default run (its full run takes 20 min: curves and a 200 x 200 map).
 """
 
 import importlib.util
@@ -62,3 +64,42 @@ def test_realistic_gears_maps_iso_ranges_and_reports(tmp_path):
     assert "Of 4 realistic" in data["summary_lines"][0]
     assert (tmp_path / "realistic_gears.png").stat().st_size > 10_000
     assert "# Realistic spur gears" in (tmp_path / "realistic_gears.md").read_text()
+
+
+class _Line:
+    """A straight 'curve' from (nu0, B0) to (nu1, B1): what `measures` reads of a curve."""
+
+    def __init__(self, kind, nu, B):
+        self.kind = kind
+        self.values = {"nu": np.asarray(nu, float), "B": np.asarray(B, float)}
+
+    def __len__(self):
+        return len(self.values["nu"])
+
+
+def test_bifurcation_curves_measures_on_a_synthetic_map():
+    """experiments/bifurcation_curves.py's measures, on a map whose regions the lines bound
+    exactly (all 1.0), and on one where they do not (0.0): no integration involved."""
+    bc = _load("bifurcation_curves")
+    import gearjax as gj
+
+    nus, Bs = np.linspace(1, 3, 5), np.linspace(0.5, 3.5, 13)
+    above = Bs[None, :] > nus[:, None] + 0.05
+    code = np.full(above.shape, int(gj.Regime.PERIODIC))
+    period = np.where(above, 2, 1)
+    curves = [_Line("period_doubling", [1.0, 3.0], [1.05, 3.05]),
+              _Line("grazing_separation", [1.0, 3.0], [1.05, 3.05])]
+    m = bc.measures(curves, nus, Bs, code, period, above)
+    for k in (1, 2, 3):
+        assert m["period_doubling"][k]["fraction"] == 1.0
+        assert m["period_doubling"][k]["pairs"] == 4  # the column nu = 3 ends on the curve
+    assert m["grazing_separation"]["fraction_next_to_curve"] == 1.0
+    assert m["grazing_separation"]["fraction_in_columns"] == 1.0
+    # The same lines over a map with everything period 1 and separation on the wrong side.
+    m = bc.measures(curves, nus, Bs, code, np.ones_like(period), ~above)
+    assert m["period_doubling"][1]["fraction"] == 0.0
+    assert m["period_doubling"][1]["pairs_seen"] == {"period 1 | period 1": 4}
+    assert m["grazing_separation"]["fraction_in_columns"] == 0.0
+    # A curve drawn twice (from two seeds) crosses each column once.
+    m = bc.measures(curves + curves[:1], nus, Bs, code, period, above)
+    assert m["period_doubling"][1]["pairs"] == 4
