@@ -91,7 +91,7 @@ def on_curve(curves, kind, nu, B, tol=1e-6):
     return False
 
 
-def continue_seeds(found, max_steps, step):
+def continue_seeds(found, max_steps, step, max_step):
     curves = []
     for br, bp in found:
         if on_curve(curves, bp.kind, bp.param_value, float(br.model.B)):
@@ -100,8 +100,8 @@ def continue_seeds(found, max_steps, step):
             t = time.perf_counter()
             try:
                 c = gj.bifurcation_curve(br, bp, "B", bounds=B_RANGE, step=step,
-                                         max_steps=max_steps, direction=direction,
-                                         progress=False)
+                                         max_step=max_step, max_steps=max_steps,
+                                         direction=direction, progress=False)
             except gj.ConvergenceError as e:
                 print(f"{bp.kind} at nu = {bp.param_value:.6f}: {e}")
                 continue
@@ -150,7 +150,7 @@ def crossings(curve, nu):
     return out
 
 
-def _unique(values, tol=1e-5):
+def _unique(values, tol):
     """Sorted values, those within `tol` of the previous one dropped (a curve drawn twice,
     from two seeds, crosses a column once)."""
     out = []
@@ -161,7 +161,10 @@ def _unique(values, tol=1e-5):
 
 
 def measures(curves, nus, Bs, code, period, sep):
-    """How the curves bound the map's regions (see the module docstring)."""
+    """How the curves bound the map's regions (see the module docstring). Crossings of one
+    column by curves of one kind closer than half a cell are one crossing (the same curve
+    continued from two seeds)."""
+    tol = 0.5 * (Bs[1] - Bs[0])
     res = {}
     pd = [c for c in curves if c.kind == "period_doubling"]
     # Right at the curve a multiplier is near -1 and the transient decays slowly, so the cells
@@ -171,7 +174,7 @@ def measures(curves, nus, Bs, code, period, sep):
         pairs = agree = 0
         seen = {}
         for i, nu in enumerate(nus):
-            for b in _unique(b for c in pd for b in crossings(c, nu)):
+            for b in _unique((b for c in pd for b in crossings(c, nu)), tol):
                 j = int(np.searchsorted(Bs, b))  # Bs[j - 1] < b <= Bs[j]
                 lo, hi = j - k, j - 1 + k
                 if lo < 0 or hi >= len(Bs):
@@ -189,7 +192,7 @@ def measures(curves, nus, Bs, code, period, sep):
     gs = [c for c in curves if c.kind == "grazing_separation"]
     near_n = near_ok = col_n = col_ok = 0
     for i, nu in enumerate(nus):
-        bs = _unique(b for c in gs for b in crossings(c, nu))
+        bs = _unique((b for c in gs for b in crossings(c, nu)), tol)
         if len(bs) != 1:
             continue
         want = Bs > bs[0]
@@ -217,6 +220,12 @@ def main(argv=None):
     ap.add_argument("--record", type=int, default=64)
     ap.add_argument("--b-levels", type=float, nargs="+", default=[1.0, 2.0, 3.5])
     ap.add_argument("--max-steps", type=int, default=200, help="points per curve at most")
+    ap.add_argument("--max-step", type=float, default=0.02,
+                    help="largest arclength step along a curve (dense enough that the drawn "
+                         "polyline stays within a map cell of the curve)")
+    ap.add_argument("--map", default=None,
+                    help="reuse the map.npz of an earlier run with the same --n (the map is "
+                         "the slow part: 15 min at n = 200 on 2 cores)")
     ap.add_argument("--quick", action="store_true", help="a small smoke run")
     args = ap.parse_args(argv)
     if args.quick:
@@ -225,30 +234,47 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
     found = seeds(args.b_levels, 80 if not args.quick else 20)
-    curves = continue_seeds(found, args.max_steps, 0.05 if not args.quick else 0.2)
+    curves = continue_seeds(found, args.max_steps, min(0.05, args.max_step) if not args.quick
+                            else 0.2, args.max_step if not args.quick else 1.0)
     t_curves = time.perf_counter() - t0
     print(f"{len(curves)} curves in {t_curves:.0f} s")
 
     model = gj.SatoModel(nu=1.5, B=3.5, **BASE)
     nus = np.linspace(*NU_RANGE, args.n)
     Bs = np.linspace(*B_RANGE, args.n)
-    t = time.perf_counter()
-    rmap = gj.regime_map(model, gj.grid(nu=nus, B=Bs), np.zeros(2), args.transient,
-                         args.record, 0, max_period=min(16, args.record // 2), progress=False,
-                         solver=diffrax.Tsit5(), rtol=1e-9, atol=1e-9)
-    t_map = time.perf_counter() - t
-    flat_nu, flat_B = np.asarray(rmap.params["nu"]), np.asarray(rmap.params["B"])
-    last = np.asarray(rmap.points)[:, -1]
-    t = time.perf_counter()
-    mx = min_x(flat_nu, flat_B, np.nan_to_num(last))
-    t_sep = time.perf_counter() - t
     shape = (args.n, args.n)  # grid order: nu outer, B inner
-    code = np.asarray(rmap.code).reshape(shape)
-    period = np.asarray(rmap.period).reshape(shape)
+    if args.map is not None:
+        saved = np.load(args.map)
+        if saved["code"].shape != shape or not (np.allclose(saved["nu"], nus)
+                                                 and np.allclose(saved["B"], Bs)):
+            raise SystemExit(f"--map {args.map} is not a {args.n} x {args.n} map of this plane")
+        code, period, mx = saved["code"], saved["period"], saved["min_x"].reshape(-1)
+        t_map = t_sep = 0.0
+    else:
+        t = time.perf_counter()
+        rmap = gj.regime_map(model, gj.grid(nu=nus, B=Bs), np.zeros(2), args.transient,
+                             args.record, 0, max_period=min(16, args.record // 2),
+                             progress=False, solver=diffrax.Tsit5(), rtol=1e-9, atol=1e-9)
+        t_map = time.perf_counter() - t
+        flat_nu, flat_B = np.asarray(rmap.params["nu"]), np.asarray(rmap.params["B"])
+        last = np.asarray(rmap.points)[:, -1]
+        t = time.perf_counter()
+        mx = min_x(flat_nu, flat_B, np.nan_to_num(last))
+        t_sep = time.perf_counter() - t
+        code = np.asarray(rmap.code).reshape(shape)
+        period = np.asarray(rmap.period).reshape(shape)
     sep = (mx < 0).reshape(shape)
     m = measures(curves, nus, Bs, code, period, sep)
     print(json.dumps(m, indent=1))
 
+    n_cells = args.n * args.n
+    rmap = gj.RegimeMap(
+        params=dict(zip(("nu", "B"), (jnp.asarray(a.reshape(-1)) for a in
+                                      np.meshgrid(nus, Bs, indexing="ij")))),
+        code=jnp.asarray(code.reshape(-1)), period=jnp.asarray(period.reshape(-1)),
+        threshold=jnp.zeros(n_cells), exponents=jnp.full((n_cells, 2), jnp.nan),
+        spread=jnp.full((n_cells, 2), jnp.nan), status=jnp.zeros(n_cells, jnp.int32),
+        points=jnp.zeros((n_cells, 1, 2)), names=("nu", "B"))
     fig, ax = plt.subplots(figsize=(10, 6.5), layout="constrained")
     gj.plot_regime_map(rmap, ax=ax, curves=curves,
                        title=f"Fig. 1 set (ζ = 0.08, B0 = 1, η = 7): regime map {args.n} × "

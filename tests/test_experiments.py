@@ -101,5 +101,6 @@ def test_bifurcation_curves_measures_on_a_synthetic_map():
     assert m["period_doubling"][1]["pairs_seen"] == {"period 1 | period 1": 4}
     assert m["grazing_separation"]["fraction_in_columns"] == 0.0
     # A curve drawn twice (from two seeds) crosses each column once.
-    m = bc.measures(curves + curves[:1], nus, Bs, code, period, above)
+    m = bc.measures(curves + [_Line("period_doubling", [1.0, 3.0], [1.06, 3.06])], nus, Bs,
+                    code, period, above)
     assert m["period_doubling"][1]["pairs"] == 4
