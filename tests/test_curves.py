@@ -13,8 +13,8 @@ Every check is against something the package did not compute:
   for grazing the reference's minimum of the switching function over the period is 0 to 1e-7.
 
 Each case shares one branch and its curves between its tests (module fixtures), so each
-compiles once; the extended systems compile for about a minute each on 2 cores, so everything
-but the closed-form case runs in the slow suite.
+compiles once; the branch with grazing location and the extended systems compile for one to a
+few minutes each on 2 cores, so the whole file runs in the slow suite (which CI runs).
 """
 
 import diffrax
@@ -47,6 +47,7 @@ def linear_branch():
                            progress=False, **OPTS)
 
 
+@pytest.mark.slow  # 2-3 min on 2 cores: the grazing location's first compilation
 def test_grazing_point_on_a_branch_matches_the_closed_form(linear_branch):
     br = linear_branch
     grazings = br.bifurcations_of("grazing_separation")
@@ -91,6 +92,7 @@ def test_linear_grazing_curve_through_resonance(linear_branch):
     assert np.all(c.stable)
 
 
+@pytest.mark.slow  # shares the branch fixture above; bad input is refused before any work
 def test_bifurcation_curve_refuses_bad_input(linear_branch):
     br = linear_branch
     g = br.bifurcations_of("grazing_separation")[0]

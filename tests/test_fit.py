@@ -309,6 +309,7 @@ def test_user_gauss_newton(back_contact_fit):
         assert abs(result.params[name] - reference.params[name]) < 0.01 * reference.stderr[name]
 
 
+@pytest.mark.slow  # 35 s: 60 optax steps; the default run keeps the LM and GN solver tests
 def test_optax_adam(back_contact_fit):
     """An `optax.adam` minimises the loss (through `optx.OptaxMinimiser`, its gradient by
     transposing the forward-mode Jacobian): it is recorded, lowers the loss from the 30 %

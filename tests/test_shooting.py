@@ -226,6 +226,8 @@ def test_not_converged_raises_or_flags():
     assert float(orbit.residual) > 1e-8
 
 
+@pytest.mark.slow  # 40 s: three more compilations of the shooting solve (root_solve's own
+# solver test stays in the default run)
 def test_user_root_finder():
     """A root finder passed by the user is the one used (its step counts differ and the
     provenance names it), and optimistix's Newton and Levenberg-Marquardt find the orbit of
