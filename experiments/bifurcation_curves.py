@@ -67,8 +67,11 @@ def seeds(b_levels, max_steps):
             print(f"B = {B}: no period-1 orbit from the simulation ({e}); skipped")
             continue
         for direction in (+1, -1):
-            br = gj.continuation(model, "nu", orbit, NU_RANGE, step=0.05, max_steps=max_steps,
-                                 direction=direction, progress=False, **OPTS)
+            # Steps of at most 0.02 in nu: two bifurcations within one step (the two edges of
+            # a narrow instability tongue) would cancel in the sign tests.
+            br = gj.continuation(model, "nu", orbit, NU_RANGE, step=0.02, max_step=0.02,
+                                 max_steps=max_steps, direction=direction, progress=False,
+                                 **OPTS)
             for bp in br.bifurcations:
                 if bp.kind in ("fold", "period_doubling", "grazing_separation",
                                "grazing_back_flank") and bp.located:
@@ -233,7 +236,7 @@ def main(argv=None):
         args.b_levels = [3.5]
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
-    found = seeds(args.b_levels, 80 if not args.quick else 20)
+    found = seeds(args.b_levels, 200 if not args.quick else 20)
     curves = continue_seeds(found, args.max_steps, min(0.05, args.max_step) if not args.quick
                             else 0.2, args.max_step if not args.quick else 1.0)
     t_curves = time.perf_counter() - t0
