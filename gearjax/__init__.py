@@ -49,7 +49,13 @@ from ._fit import (
     write_fit_report as write_fit_report,
 )
 from ._lyapunov import lyapunov_spectrum as lyapunov_spectrum, LyapunovResult as LyapunovResult
-from ._models._base import AbstractGearModel as AbstractGearModel, dynamic_load as dynamic_load
+from ._models._base import (
+    AbstractGearModel as AbstractGearModel,
+    AbstractPiecewiseModel as AbstractPiecewiseModel,
+    check_fields as check_fields,
+    check_parameter as check_parameter,
+    dynamic_load as dynamic_load,
+)
 from ._models.muller import (
     MullerModel as MullerModel,
     torques_to_excitation as torques_to_excitation,

@@ -49,7 +49,7 @@ import numpy as np
 from ._custom_types import Array, Float, Int
 from ._integrate import check_count
 from ._lyapunov import LyapunovResult
-from ._models._base import AbstractGearModel
+from ._models._base import AbstractPiecewiseModel
 from ._plot_curves import _as_curves, _plane, curve_legend_handles, plot_bifurcation_curves
 from ._status import Status
 from .plot import legend_outside, marker_size, symbol
@@ -309,7 +309,7 @@ class RegimeMap(eqx.Module):
     names: tuple = eqx.field(static=True)
 
 
-def regime_map(model: AbstractGearModel, grid: dict, y0, n_transient: int, n_record: int,
+def regime_map(model: AbstractPiecewiseModel, grid: dict, y0, n_transient: int, n_record: int,
                n_lyap_periods: int, *, t0: float = 0.0, options=None, rtol=None, atol=None,
                solver=None, n_blocks: int = 10, max_steps: int | None = None,
                chunk_size: int | None = None,
@@ -342,8 +342,8 @@ def regime_map(model: AbstractGearModel, grid: dict, y0, n_transient: int, n_rec
     """
     from ._sweep import sweep
 
-    if not isinstance(model, AbstractGearModel):
-        raise ValueError(f"model = {model!r} is not a gearjax model (AbstractGearModel)")
+    if not isinstance(model, AbstractPiecewiseModel):
+        raise ValueError(f"model = {model!r} is not a gearjax model (AbstractPiecewiseModel)")
     if not isinstance(grid, dict) or not grid:
         raise ValueError(f"grid must be a non-empty dict name -> 1-D array; got {grid!r}")
     for name, val, lo in (("n_record", n_record, 2), ("n_lyap_periods", n_lyap_periods, 0)):

@@ -42,7 +42,7 @@ import numpy as np
 from ._custom_types import Array, Float
 from ._grazing import BACK_FLANK, SEPARATION, locate_grazing, orbit_minimum
 from ._integrate import check_count
-from ._models._base import AbstractGearModel, checked_model
+from ._models._base import AbstractPiecewiseModel, checked_model
 from ._newton import check_root_finder, root_solve
 from ._options import IntegrationOptions, merge_options
 from ._provenance import provenance
@@ -173,7 +173,7 @@ class Branch:
     residuals: np.ndarray
     newton_iters: np.ndarray
     bifurcations: list
-    model: AbstractGearModel
+    model: AbstractPiecewiseModel
     periods: int
     segments: int
     bounds: tuple
@@ -186,7 +186,7 @@ class Branch:
     def __len__(self):
         return int(self.params.shape[0])
 
-    def model_at(self, i: int) -> AbstractGearModel:
+    def model_at(self, i: int) -> AbstractPiecewiseModel:
         """The model at point `i` of the branch."""
         return with_parameter(self.model, self.param,
                               jnp.asarray(self.params[i], jnp.result_type(self.model.nu)))
@@ -615,7 +615,7 @@ def _check_steps(step, max_steps, min_step, max_step):
     return float(max_step)
 
 
-def continuation(model: AbstractGearModel, param: str, orbit: PeriodicOrbit, bounds, *,
+def continuation(model: AbstractPiecewiseModel, param: str, orbit: PeriodicOrbit, bounds, *,
                  step: float = 0.01, max_steps: int = 200, min_step: float = 1e-6,
                  max_step: float | None = None, direction: int = +1, param_weight: float = 1.0,
                  options: IntegrationOptions | None = None, rtol=None, atol=None, solver=None,

@@ -56,7 +56,7 @@ from ._grazing import (
     orbit_minimum,
     replace_fields,
 )
-from ._models._base import AbstractGearModel, checked_model
+from ._models._base import AbstractPiecewiseModel, checked_model
 from ._newton import check_root_finder
 from ._options import IntegrationOptions, merge_options
 from ._provenance import provenance
@@ -146,7 +146,7 @@ class BifurcationCurve:
     arclength: np.ndarray
     special_points: list
     termination: str
-    model: AbstractGearModel
+    model: AbstractPiecewiseModel
     periods: int
     segments: int
     bounds: dict

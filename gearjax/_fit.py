@@ -69,7 +69,7 @@ import optimistix as optx
 from ._custom_types import Array, Float
 from ._data import TransmissionErrorData
 from ._integrate import _advance_to, _span_periods, _start, check_count, simulate
-from ._models._base import AbstractGearModel, checked_model
+from ._models._base import AbstractPiecewiseModel, checked_model
 from ._options import IntegrationOptions, merge_options
 from ._provenance import provenance
 from ._status import Status
@@ -122,7 +122,7 @@ def _check_observation(observation):
                          "a callable observation(model, t, y) -> te")
 
 
-def synthetic_transmission_error(model: AbstractGearModel, y0, t1, *, n_samples=None,
+def synthetic_transmission_error(model: AbstractPiecewiseModel, y0, t1, *, n_samples=None,
                                  sample_rate=None, noise=0.01, key=None, t0=0.0,
                                  observation="x", options: IntegrationOptions | None = None,
                                  solver=None, rtol=None,
@@ -231,7 +231,7 @@ def _transform_kind(lo, hi):
 class _Problem(eqx.Module):
     """Everything the residual function needs; arrays are traced, the rest is static."""
 
-    model: AbstractGearModel
+    model: AbstractPiecewiseModel
     options: IntegrationOptions  # sized for the flow between two samples
     seg_ts: Float[Array, "segments samples"]
     seg_te: Float[Array, "segments samples"]
@@ -470,7 +470,7 @@ class FitResult(eqx.Module):
       JSON-serialisable dict (static).
     """
 
-    model: AbstractGearModel
+    model: AbstractPiecewiseModel
     params: dict
     stderr: dict
     covariance: np.ndarray
@@ -639,7 +639,7 @@ def _segment_layout(n, segments):
 # fit
 
 
-def fit(model: AbstractGearModel, ts, te, params: Sequence[str] | Mapping[str, float] = (
+def fit(model: AbstractPiecewiseModel, ts, te, params: Sequence[str] | Mapping[str, float] = (
         "zeta", "eta"), *, y0=None, y0_guess=None, segments: int = 1,
         continuity_weight: float = 100.0, sigma=None, bounds=None, observation="x",
         optimizer=None, max_steps: int = 100, tol: float = 1e-6, progress=None,

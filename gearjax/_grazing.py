@@ -1,7 +1,7 @@
 r"""Grazing of periodic orbits: where an orbit touches a contact boundary tangentially.
 
 A contact switch of the gear models happens where a *switching function* $h(t, y)$ changes
-sign (`AbstractGearModel.switching_functions`: $h_s = x$ for tooth separation, $h_b = x + \eta$
+sign (`AbstractPiecewiseModel.switching_functions`: $h_s = x$ for tooth separation, $h_b = x + \eta$
 for back-flank contact, for the single mesh). A periodic orbit grazes the boundary $h = 0$
 where the minimum of $h$ over its period passes through zero: the orbit touches the boundary
 at one instant $t^*$ with zero normal speed,

@@ -50,7 +50,7 @@ import numpy as np
 import optimistix as optx
 
 from ._custom_types import Array, Float, Int
-from ._models._base import AbstractGearModel, checked_model
+from ._models._base import AbstractPiecewiseModel, checked_model
 from ._options import IntegrationOptions, _Config, merge_options
 from ._options import check_count as check_count  # re-exported: _sweep, _classify, _engine
 from ._options import check_tolerance as check_tolerance
@@ -166,7 +166,7 @@ class _LoopState(eqx.Module):
     stats: FlowStats
 
 
-def _flow(model: AbstractGearModel, cfg: _Config, t0, t1, y0, mode0):
+def _flow(model: AbstractPiecewiseModel, cfg: _Config, t0, t1, y0, mode0):
     """Flow from `t0` to `t1` starting in contact mode `mode0`.
 
     Returns `(y1, mode1, status, stats)`.
@@ -266,12 +266,14 @@ def _span_periods(model, t0, t1) -> float:
                / (2 * np.pi))
 
 
-def _check_state(y0, name="y0"):
+def _check_state(y0, name="y0", *, n: int):
+    """Refuse a state whose last axis is not the model's `n` states, or that is not finite."""
     arr = y0 if isinstance(y0, jax.core.Tracer) else np.asarray(y0, dtype=float)
-    if arr.shape[-1:] != (2,):
-        raise ValueError(f"{name} must have shape (2,) = (x, v); got shape {arr.shape}")
+    if arr.shape[-1:] != (n,):
+        what = " = (x, v)" if n == 2 else " (the model's n_state)"
+        raise ValueError(f"{name} must have shape ({n},){what}; got shape {arr.shape}")
     if not isinstance(arr, jax.core.Tracer) and not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} = {arr.tolist()} is not finite; allowed: finite (x, v)")
+        raise ValueError(f"{name} = {arr.tolist()} is not finite; allowed: a finite state")
 
 
 def _as_state(y0):
@@ -319,7 +321,7 @@ class FlowState(eqx.Module):
     stats: FlowStats
 
     @classmethod
-    def start(cls, model: AbstractGearModel, t0, y0) -> "FlowState":
+    def start(cls, model: AbstractPiecewiseModel, t0, y0) -> "FlowState":
         """A fresh flow state: `y0` at `t0`, its contact mode from `model.initial_mode`.
 
         **Arguments:**
@@ -343,7 +345,7 @@ class FlowState(eqx.Module):
 def _start(model, t0, y0) -> FlowState:
     """`FlowState.start` without the model's check (for gearjax's own loops, whose entry point
     checked the model: a continuation's corrector may step a parameter past its range)."""
-    _check_state(y0)
+    _check_state(y0, n=model.n_state)
     y0 = _as_state(y0)
     t0 = jnp.asarray(t0, y0.dtype)
     return FlowState(t0, y0, jnp.asarray(model.initial_mode(t0, y0), jnp.int32),
@@ -378,7 +380,7 @@ def _resolve(options, span_periods) -> _Config:
     return merge_options(options).config(span_periods)
 
 
-def advance(model: AbstractGearModel, state: FlowState, t1,
+def advance(model: AbstractPiecewiseModel, state: FlowState, t1,
             options: IntegrationOptions | None = None) -> FlowState:
     r"""Integrate a `FlowState` on to time `t1` (the flow map $\varphi_{t \to t_1}$ as a step).
 
@@ -419,7 +421,7 @@ def _advance_to(model, state, t1, options=None) -> FlowState:
     return _advance_jit(model, cfg, state, t1)
 
 
-def flow(model: AbstractGearModel, t0, t1, y0, *, options: IntegrationOptions | None = None,
+def flow(model: AbstractPiecewiseModel, t0, t1, y0, *, options: IntegrationOptions | None = None,
          solver=None, rtol=None, atol=None, max_steps=None, max_segments=None,
          refine_events=None):
     r"""The flow map $\varphi_{t_0 \to t_1}(y_0)$ of a gear model (exact or smoothed).
@@ -518,7 +520,7 @@ def _check_times(ts, t0, t1):
                          f"[{t0!r}, {t1!r}]; {allowed}")
 
 
-def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0,
+def simulate(model: AbstractPiecewiseModel, y0, t1, ts=None, *, t0=0.0,
              options: IntegrationOptions | None = None, rtol=None, atol=None, solver=None,
              max_steps=None, max_segments=None, refine_events=None, throw=True) -> Solution:
     r"""Integrate a gear model from `t0` to `t1` and return the states at times `ts`.
@@ -556,7 +558,7 @@ def simulate(model: AbstractGearModel, y0, t1, ts=None, *, t0=0.0,
         raise ValueError(f"t0 = {t0!r} is not finite; allowed: a finite time t0 < t1")
     if not isinstance(t1, jax.core.Tracer) and not (np.isfinite(t1) and t1 > t0):
         raise ValueError(f"t1 = {t1!r} is out of range; allowed: t1 > t0 = {t0!r}")
-    _check_state(y0)
+    _check_state(y0, n=model.n_state)
     y0 = _as_state(y0)
     _warn_dtype(y0, opts.rtol)
     prepend = False
@@ -635,7 +637,7 @@ def poincare_points(model, cfg, y0, n_transient, n_record, every=1, t0=0.0):
 _poincare_jit = eqx.filter_jit(poincare_points)
 
 
-def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, every: int = 1,
+def poincare(model: AbstractPiecewiseModel, y0, n_transient: int, n_record: int, *, every: int = 1,
              t0: float = 0.0, options: IntegrationOptions | None = None, rtol=None, atol=None,
              solver=None, max_steps=None, max_segments=None, refine_events=None,
              throw=True, engine: str | None = None) -> PoincareSection:
@@ -673,7 +675,7 @@ def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, e
     for name, val, lo in (("n_transient", n_transient, 0), ("n_record", n_record, 1),
                           ("every", every, 1)):
         check_count(name, val, lo)
-    _check_state(y0)
+    _check_state(y0, n=model.n_state)
     if engine not in (None, "lanes", "diffrax"):
         raise ValueError(f"engine = {engine!r} is not an engine; allowed: None, 'lanes' or "
                          "'diffrax'")
@@ -688,7 +690,7 @@ def poincare(model: AbstractGearModel, y0, n_transient: int, n_record: int, *, e
             model, opts, entry="poincare", n_transient=n_transient, n_record=n_record,
             every=every, t0=t0, engine=engine or "lanes", batch=int(np.shape(y0)[0])))
     if engine == "lanes":
-        raise ValueError("engine = 'lanes' needs a batch of initial states y0 (batch, 2); one "
+        raise ValueError("engine = 'lanes' needs a batch of initial states y0 (batch, n_state); one "
                          "state runs on the diffrax path")
     y0 = _as_state(y0)
     _warn_dtype(y0, opts.rtol)

@@ -55,7 +55,7 @@ from ._integrate import (
     _warn_dtype,
     check_count,
 )
-from ._models._base import AbstractGearModel, checked_model
+from ._models._base import AbstractPiecewiseModel, checked_model
 from ._options import IntegrationOptions, merge_options
 from ._provenance import provenance
 from ._status import Status, raise_if_failed
@@ -158,7 +158,7 @@ def _tangent_periods(model, cfg, carry, lo, hi, n_first, t0):
     """Periods `lo..hi-1` of a tangent stage starting at period index `n_first`.
 
     `carry = (state, Q, logs, ys)`: the `FlowState`, the orthonormal frame, and the buffers
-    of the per-period logs `(N, n)` and section states `(N, 2)`, filled at rows `lo..hi-1`. A
+    of the per-period logs `(N, n)` and section states `(N, n)`, filled at rows `lo..hi-1`. A
     stage run in several pieces equals one run over all its periods (the same loop body).
     """
     state, Q, logs, ys = carry
@@ -197,7 +197,7 @@ def _gear_tangent_stage(model, cfg, y, mode, status, stats, n_first, n_periods, 
 
 
 def _gear_run(model, cfg, y0, n_transient, n_periods, n_blocks, t0):
-    """Lyapunov run of a gear model; returns `(LyapunovResult, section states (N, 2), carry)`
+    """Lyapunov run of a gear model; returns `(LyapunovResult, section states (N, n), carry)`
     with `carry = (y, mode, Q, status, stats)` at the end."""
     dtype = y0.dtype
     t0 = jnp.asarray(t0, dtype)
@@ -208,7 +208,7 @@ def _gear_run(model, cfg, y0, n_transient, n_periods, n_blocks, t0):
     return _finish(logs, carry[3], model.period, n_blocks), ys, carry
 
 
-def lyapunov_points(model: AbstractGearModel, cfg, y0, n_transient: int, n_periods: int,
+def lyapunov_points(model: AbstractPiecewiseModel, cfg, y0, n_transient: int, n_periods: int,
                     n_blocks: int = 10, t0=0.0) -> LyapunovResult:
     """Pure function behind `lyapunov_spectrum` for gear models (no checks); vmappable.
 
@@ -364,10 +364,10 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
 
     **Arguments:**
 
-    - `system`: a gearjax model (`AbstractGearModel`, exact or smoothed: its event-located
+    - `system`: a gearjax model (`AbstractPiecewiseModel`, exact or smoothed: its event-located
       one-period flow is used), or a vector field `f(t, y, args)` returning an array shaped
       like `y`.
-    - `y0`: initial state, `(2,)` for a gear model, `(n,)` for a vector field.
+    - `y0`: initial state, `(model.n_state,)` for a model, `(n,)` for a vector field.
     - `n_transient`: intervals discarded first (>= 0).
     - `n_periods`: intervals averaged over, $N \ge 1$.
     - `args`: passed to a vector field (must be None for a gear model).
@@ -398,7 +398,7 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
     n_transient = check_count("n_transient", n_transient, 0)
     n_periods = check_count("n_periods", n_periods)
     n_blocks = check_count("n_blocks", n_blocks)
-    if isinstance(system, AbstractGearModel):
+    if isinstance(system, AbstractPiecewiseModel):
         if period is not None:
             raise ValueError(
                 f"period = {period!r} is not allowed for a gear model; allowed: None (the "
@@ -407,10 +407,11 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
         if args is not None:
             raise ValueError(f"args = {args!r} is not allowed for a gear model; allowed: None")
         system = checked_model(system, "system")
-        _check_state(y0)
+        _check_state(y0, n=system.n_state)
         y0 = _as_state(y0)
-        if y0.shape != (2,):
-            raise ValueError(f"y0 must have shape (2,) = (x, v); got shape {y0.shape}")
+        if y0.shape != (system.n_state,):
+            raise ValueError(f"y0 must have shape ({system.n_state},) (the model's n_state); "
+                             f"got shape {y0.shape}")
         _warn_dtype(y0, opts.rtol)
         # n_transient and t0 traced: no recompilation when they change.
         result = _gear_spectrum(system, opts.for_span(1), y0, n_transient, n_periods, n_blocks,
@@ -451,7 +452,7 @@ def lyapunov_spectrum(system, y0, n_transient: int, n_periods: int, *, args=None
         )
     if throw and _is_concrete(result.status):
         raise_if_failed(result.status, "lyapunov_spectrum")
-    gear = isinstance(system, AbstractGearModel)
+    gear = isinstance(system, AbstractPiecewiseModel)
     return dataclasses.replace(result, provenance=provenance(
         system if gear else None, opts, entry="lyapunov_spectrum",
         system=type(system).__name__ if gear else getattr(system, "__qualname__", repr(system)),

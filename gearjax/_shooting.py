@@ -51,7 +51,7 @@ import numpy as np
 
 from ._custom_types import Array, Bool, Float, Int
 from ._integrate import _advance_to, _start, check_count
-from ._models._base import AbstractGearModel, checked_model
+from ._models._base import AbstractPiecewiseModel, checked_model
 from ._newton import DampedNewton, check_root_finder, root_solve
 from ._options import IntegrationOptions, merge_options
 from ._provenance import provenance
@@ -118,14 +118,14 @@ class _Linearisation(eqx.Module):
     residual: Float[Array, " n"]  # flattened R(Y), n = 2m
     jac_y: Float[Array, "n n"]  # dR/dY
     jac_p: Float[Array, " n"]  # dR/d(param); zeros when no parameter
-    blocks: Float[Array, "m 2 2"]  # segment transition matrices J_i
+    blocks: Float[Array, "m n n"]  # segment transition matrices J_i
     status: Int[Array, ""]
 
 
 def linearise(model, options, Y, periods: int, param=None, value=None, with_param=False):
     """Residual of multiple shooting, its Jacobian in `Y` and (optionally) in the parameter.
 
-    `Y` has shape `(m, 2)`: the states at $t_i = i\\,pT/m$. Forward-mode AD through
+    `Y` has shape `(m, n)`: the states at $t_i = i\\,pT/m$. Forward-mode AD through
     `gearjax.advance`; `options` is an `IntegrationOptions` sized for one segment
     (`options.for_span(periods / m)`, before tracing).
     """
@@ -211,7 +211,7 @@ class PeriodicOrbit(eqx.Module):
       JSON-serialisable dict; None inside `jit` (static).
     """
 
-    model: AbstractGearModel
+    model: AbstractPiecewiseModel
     y0: Float[Array, " 2"]
     segment_states: Float[Array, "segments 2"]
     monodromy: Float[Array, "2 2"]
@@ -259,7 +259,7 @@ def _shoot(model, options, Y0, tol, periods: int, max_iter: int, root_finder):
 
     def jac(y, args):
         mod, opts = args
-        lin = failed_to_inf(linearise(mod, opts, y.reshape(m, 2), periods))
+        lin = failed_to_inf(linearise(mod, opts, y.reshape(m, -1), periods))
         return lin.residual, lin.jac_y, (lin.blocks, lin.status)
 
     def fn(y, args):
@@ -269,7 +269,7 @@ def _shoot(model, options, Y0, tol, periods: int, max_iter: int, root_finder):
     sol = root_solve(fn, Y0.reshape(-1), root_finder, max_steps=max_iter,
                      accept=lambda y, r: jnp.linalg.norm(r) <= scaled_tol(tol, y),
                      args=(model, options), has_aux=True, jac=jac)
-    Y = sol.value.reshape(m, 2)
+    Y = sol.value.reshape(m, -1)
     blocks, status = sol.aux
     M = monodromy_from_blocks(blocks)
     mu = floquet_multipliers(M)
@@ -322,18 +322,19 @@ def check_shooting_options(periods, segments, newton_tol, max_iter,
         )
 
 
-def _as_guess(y0_guess, segments):
+def _as_guess(y0_guess, segments, n_state):
     arr = np.asarray(y0_guess, dtype=float)
-    if arr.shape == (2,):
+    if arr.shape == (n_state,):
         return arr, False
-    if arr.shape == (segments, 2):
+    if arr.shape == (segments, n_state):
         return arr, True
     raise ValueError(
-        f"y0_guess must have shape (2,) or (segments, 2) = ({segments}, 2); got {arr.shape}"
+        f"y0_guess must have shape ({n_state},) or (segments, {n_state}) = ({segments}, "
+        f"{n_state}) (the model's n_state); got {arr.shape}"
     )
 
 
-def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
+def find_periodic_orbit(model: AbstractPiecewiseModel, y0_guess, periods: int = 1, *,
                         segments: int = 1, options: IntegrationOptions | None = None,
                         rtol=None, atol=None, solver=None, newton_tol: float = 1e-8,
                         max_iter: int = 50, root_finder=None, max_steps=None,
@@ -398,7 +399,7 @@ def find_periodic_orbit(model: AbstractGearModel, y0_guess, periods: int = 1, *,
     check_shooting_options(periods, segments, newton_tol, max_iter, opts)
     if root_finder is not None:
         check_root_finder(root_finder)
-    guess, full = _as_guess(y0_guess, segments)
+    guess, full = _as_guess(y0_guess, segments, model.n_state)
     if not np.all(np.isfinite(guess)):
         raise ValueError(f"y0_guess = {guess.tolist()} is not finite; allowed: finite states")
     dtype = jnp.result_type(model.nu)

@@ -40,7 +40,7 @@ from ._engine._loop import _default_max_steps
 from ._engine._method import method_of
 from ._integrate import _check_state, check_count, poincare_points
 from ._lyapunov import _finish, _gear_tangent_stage, _gear_transient
-from ._models._base import AbstractGearModel, checked_model
+from ._models._base import AbstractPiecewiseModel, checked_model
 from ._options import merge_options
 from ._provenance import model_fields, provenance, versions
 from ._status import Status
@@ -111,12 +111,12 @@ class SweepResult:
 
     - `params`: dict name -> `(batch,)` swept values (`(batch, *shape)` for a non-scalar
       field).
-    - `ts`: `(batch, n_record)` section times; `ys`: `(batch, n_record, 2)` Poincaré points
+    - `ts`: `(batch, n_record)` section times; `ys`: `(batch, n_record, n_state)` Poincaré points
       (NaN for failed members).
     - `status`: `(batch,)` `gearjax.Status` codes; `ok` is `status == 0`.
     - `num_steps`: `(batch,)` accepted + rejected solver steps; `num_events`: contact switches.
     - `info`: the sweep's settings.
-    - `exponents`, `spread`: `(batch, 2)` Lyapunov spectrum per unit time (descending) and its
+    - `exponents`, `spread`: `(batch, n_state)` Lyapunov spectrum per unit time (descending) and its
       block standard error, with `lyapunov=True` (else None); NaN for failed members.
     - `regime`, `period`: `(batch,)` `gearjax.Regime` codes and periods (0 unless periodic),
       with `classify=True` (else None).
@@ -569,7 +569,7 @@ def _make_runner(devices, cfg, n_record, every, vmap_size, n_blocks=None):
             if n_blocks is None:
                 sec = poincare_points(model, cfg, y, n_transient, n_record, every, t0)
                 ts, ys, status, stats = sec.ts, sec.ys, sec.status, sec.stats
-                nan = jnp.full((2,), jnp.nan, ys.dtype)
+                nan = jnp.full((model.n_state,), jnp.nan, ys.dtype)
                 exps = spread = nan
             else:
                 (ts, ys, status, stats), exps, spread = _lyapunov_section(
@@ -591,7 +591,7 @@ def _make_runner(devices, cfg, n_record, every, vmap_size, n_blocks=None):
     return run, NamedSharding(mesh, P("b"))
 
 
-def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record: int, *,
+def sweep(model: AbstractPiecewiseModel, params: dict, y0, n_transient: int, n_record: int, *,
           options=None, rtol=None, atol=None, solver=None, every: int = 1, t0: float = 0.0,
           engine: str = "lanes", lanes: int = 128, chunk_size: int | None = None,
           devices=None, checkpoint=None, progress: bool = True, max_steps: int | None = None,
@@ -610,7 +610,7 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
       axes, `SweepResult.axes`). A non-scalar field takes one value of its shape per
       member: `{"pitch_errors": errors}` with `errors` of shape `(batch, z)`. A 2-D array for
       a scalar field is refused (never flattened).
-    - `y0`: initial state, `(2,)` for all members or `(batch, 2)`.
+    - `y0`: initial state, `(n_state,)` for all members or `(batch, n_state)`.
     - `n_transient`, `n_record`: section periods discarded, then recorded.
     - `options`: a `gearjax.IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
       rtol = atol = 1e-9); `solver`, `rtol`, `atol`, `max_steps`, `max_segments`,
@@ -684,11 +684,13 @@ def sweep(model: AbstractGearModel, params: dict, y0, n_transient: int, n_record
         raise ValueError(f"engine = {engine!r} is not an engine; allowed: 'lanes' (the batched "
                          "lane engine, default) or 'diffrax' (the reference engine)")
     y0 = np.asarray(y0, dtype=float)
-    _check_state(y0)
+    n_state = model.n_state
+    _check_state(y0, n=n_state)
     if y0.ndim == 1:
-        y0 = np.broadcast_to(y0, (n, 2))
-    elif y0.shape != (n, 2):
-        raise ValueError(f"y0 must have shape (2,) or (batch, 2) = ({n}, 2); got {y0.shape}")
+        y0 = np.broadcast_to(y0, (n, n_state))
+    elif y0.shape != (n, n_state):
+        raise ValueError(f"y0 must have shape ({n_state},) or (batch, {n_state}) = ({n}, "
+                         f"{n_state}); got {y0.shape}")
     if not (isinstance(t0, (int, float, np.floating, np.integer)) and not isinstance(t0, bool)
             and np.isfinite(t0)):
         raise ValueError(f"t0 = {t0!r} is out of range; allowed: a finite number")
@@ -866,11 +868,14 @@ def _lanes_chunk(model, names, values, y0, t0, dtype, n_transient, n_record, eve
     size = y0.shape[0]
     mine = np.arange(rank, size, n_proc) if n_proc > 1 else np.arange(size)
     if mine.size == 0:  # more processes than members in this chunk: nothing to run here
-        empty = dict(ts=np.zeros((0, n_record), dtype), ys=np.zeros((0, n_record, 2), dtype),
+        n_state = model.n_state
+        empty = dict(ts=np.zeros((0, n_record), dtype),
+                     ys=np.zeros((0, n_record, n_state), dtype),
                      status=np.zeros(0, np.int32), num_steps=np.zeros(0, np.int32),
                      num_events=np.zeros(0, np.int32))
         if lyapunov:
-            empty.update(exponents=np.zeros((0, 2), dtype), spread=np.zeros((0, 2), dtype))
+            empty.update(exponents=np.zeros((0, n_state), dtype),
+                         spread=np.zeros((0, n_state), dtype))
         return _gather_strided(empty, size, n_proc)
     models = batch_models(model, dict(zip(names, [np.asarray(v[mine]) for v in values])),
                           mine.size)
@@ -914,8 +919,9 @@ def batched_poincare(model, y0, n_transient, n_record, every, t0, options, engin
     from ._integrate import FlowStats, PoincareSection, _poincare_jit
 
     y0 = np.asarray(y0, dtype=float)
-    if y0.ndim != 2 or y0.shape[0] < 1:
-        raise ValueError(f"y0 must have shape (2,) or (batch, 2); got shape {y0.shape}")
+    if y0.ndim != 2 or y0.shape[0] < 1 or y0.shape[1] != model.n_state:
+        raise ValueError(f"y0 must have shape ({model.n_state},) or (batch, {model.n_state}); "
+                         f"got shape {y0.shape}")
     n = y0.shape[0]
     dtype = jnp.result_type(model.nu)
     if engine == "diffrax":

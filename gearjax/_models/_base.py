@@ -151,39 +151,38 @@ def check_fields(model, checks):
 
 def checked_model(model, name: str = "model"):
     """`model.check()` for an entry point of gearjax; a non-model is refused by name."""
-    if not isinstance(model, AbstractGearModel):
+    if not isinstance(model, AbstractPiecewiseModel):
         raise ValueError(f"{name} = {model!r} is not a gearjax model; allowed: an "
-                         "AbstractGearModel such as gearjax.SatoModel or gearjax.MullerModel")
+                         "AbstractPiecewiseModel such as gearjax.SatoModel, gearjax.MullerModel, "
+                         "gearjax.GearBearingModel or a gearjax.SwitchedModel of your own")
     # (Called through the class: an equinox bound method is a module built per access.)
     return type(model).check(model)
 
 
-class AbstractGearModel(eqx.Module):
-    r"""A forced one-degree-of-freedom gear-mesh model
-    $x'' + 2\zeta x' + F(t, x) = B_0 + B\cos(\nu t + \theta)$.
+class AbstractPiecewiseModel(eqx.Module):
+    r"""A forced piecewise-smooth model with `n_state` states: the interface every analysis of
+    gearjax drives (`simulate`, `poincare`, `sweep`, `find_periodic_orbit`, `continuation`,
+    `bifurcation_curve`, `lyapunov_spectrum`, `fit`, ...).
 
-    The integrator (`gearjax.flow`) splits time into *segments*: each segment lies within one
-    smooth *piece* of one mesh period (between time breakpoints of the mesh stiffness) and within
-    one contact *mode* (which flanks touch). Inside a segment the vector field is smooth, so the
-    solver keeps its order; a segment ends at the next breakpoint, or at a located event (an
-    event condition crossing zero downwards), after which `next_mode` gives the new mode.
+    The excitation is periodic with the mesh period $T = 2\pi/\nu$ (field `nu`). The integrators
+    split time into *segments*: each segment lies within one smooth *piece* of one period
+    (between the time breakpoints `piece_offsets` of the excitation) and within one contact
+    *mode* (any integer array the model uses, e.g. which side of each clearance the state is
+    on). Inside a segment the vector field is smooth, so the solver keeps its order; a segment
+    ends at the next breakpoint, or at a located event (an event condition crossing zero
+    downwards), after which `next_mode` gives the new mode. Smoothed models (`smoothing` not
+    None) have a single mode and no events.
 
-    Smoothed models (`smoothing` not None) have a single mode and no events.
-
-    Concrete models provide all abstract variables and methods below; nothing concrete is
-    overridden (the equinox abstract/final pattern) except `check`, the model's range check
-    (the default checks nothing).
+    The gear models (`SatoModel`, `MullerModel`: `AbstractGearModel`; `GearBearingModel`) and a
+    model of your own (`gearjax.SwitchedModel`, the short way to write one) implement it.
+    Concrete models provide all abstract variables and methods; `check`, the model's range
+    check (the default checks nothing), is the one concrete method a model overrides.
     """
 
-    zeta: eqx.AbstractVar[Float[Array, ""]]
     nu: eqx.AbstractVar[Float[Array, ""]]
-    B: eqx.AbstractVar[Float[Array, ""]]
-    B0: eqx.AbstractVar[Float[Array, ""]]
-    eta: eqx.AbstractVar[Float[Array, ""]]
-    theta: eqx.AbstractVar[Float[Array, ""]]
     smoothing: eqx.AbstractVar[Float[Array, ""] | None]
 
-    def check(self) -> "AbstractGearModel":
+    def check(self) -> "AbstractPiecewiseModel":
         """Check every parameter against its allowed range; returns the model.
 
         The one check of a model's values: the constructor runs it, and so does every entry
@@ -196,8 +195,8 @@ class AbstractGearModel(eqx.Module):
         returned model carries those checks, use it.
 
         The default checks nothing: a model of your own states its ranges by overriding
-        `check` (raise a ValueError naming the parameter, return the model); it is the one
-        concrete method a model overrides.
+        `check` (raise a ValueError naming the parameter, return the model, e.g. with
+        `gearjax.check_fields`); it is the one concrete method a model overrides.
         """
         return self
 
@@ -215,13 +214,14 @@ class AbstractGearModel(eqx.Module):
         return self.smoothing is None
 
     @property
+    @abc.abstractmethod
+    def n_state(self) -> int:
+        """The dimension of the state `y` (static): 2 for the one-mesh gear models."""
+
+    @property
     def excitation_periods(self) -> int:
         """Mesh periods after which the excitation repeats (1, or `z` for per-tooth errors)."""
         return 1
-
-    def forcing(self, c):
-        """External excitation $B_0 + B\\cos(\\nu c + \\theta)$ at time `c` since a period start."""
-        return self.B0 + self.B * jnp.cos(self.nu * c + self.theta)
 
     @property
     @abc.abstractmethod
@@ -237,7 +237,7 @@ class AbstractGearModel(eqx.Module):
         """The contact mode of state `y` at time `t`."""
 
     @abc.abstractmethod
-    def segment_vector_field(self, t, y, mode, piece, t_period) -> Float[Array, " 2"]:
+    def segment_vector_field(self, t, y, mode, piece, t_period) -> Float[Array, " n_state"]:
         """The smooth vector field of one segment (contact mode `mode`, piece `piece` of the
         period starting at `t_period`)."""
 
@@ -257,6 +257,52 @@ class AbstractGearModel(eqx.Module):
         (Sato) return `mode`; models where tooth pairs enter or leave mesh at breakpoints
         (Müller) update the entering pair's contact state here.
         """
+
+    @abc.abstractmethod
+    def switching_functions(self, t, y) -> Float[Array, "... switches"]:
+        r"""The contact switching functions at `(t, y)`, by value, broadcasting over `t` and `y`.
+
+        Each is positive on one side of a contact boundary (e.g. while a pair of flanks is in
+        contact) and zero on it; an orbit *grazes* a boundary where the minimum over its period
+        of one of them is zero (`gearjax.continuation`, `gearjax.bifurcation_curve`).
+        `switching_names` names them.
+        """
+
+    @property
+    def switching_names(self) -> tuple[str, ...]:
+        """Names of the switching functions, one per entry of `switching_functions`."""
+        return ("separation", "back_flank")
+
+    @abc.abstractmethod
+    def vector_field(self, t, y, args=None) -> Float[Array, " n_state"]:
+        """The full vector field $f(t, y)$ evaluated by value (kinks included), `f(t, y, args)`."""
+
+
+class AbstractGearModel(AbstractPiecewiseModel):
+    r"""A forced one-degree-of-freedom gear-mesh model
+    $x'' + 2\zeta x' + F(t, x) = B_0 + B\cos(\nu t + \theta)$, state $y = (x, x')$.
+
+    The interface of `AbstractPiecewiseModel` (segments, pieces, modes, events) with the
+    single mesh's fields and the concrete `vector_field`, `forcing` and
+    `switching_functions` of a one-mesh model; `SatoModel` and `MullerModel` implement it.
+    """
+
+    zeta: eqx.AbstractVar[Float[Array, ""]]
+    nu: eqx.AbstractVar[Float[Array, ""]]
+    B: eqx.AbstractVar[Float[Array, ""]]
+    B0: eqx.AbstractVar[Float[Array, ""]]
+    eta: eqx.AbstractVar[Float[Array, ""]]
+    theta: eqx.AbstractVar[Float[Array, ""]]
+    smoothing: eqx.AbstractVar[Float[Array, ""] | None]
+
+    @property
+    def n_state(self) -> int:
+        """The state's dimension: 2, `(x, x')`."""
+        return 2
+
+    def forcing(self, c):
+        """External excitation $B_0 + B\\cos(\\nu c + \\theta)$ at time `c` since a period start."""
+        return self.B0 + self.B * jnp.cos(self.nu * c + self.theta)
 
     @abc.abstractmethod
     def mesh_force(self, t, y) -> Float[Array, "..."]:
