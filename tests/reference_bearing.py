@@ -47,14 +47,23 @@ Conventions
   downward zero of 2 (4), ``0`` through an upward zero of 2 or of 3, ``-1`` through a downward zero
   of 3 (the event functions are written as ``u - eta_b`` and ``u + eta_b``, the same zeros).
   Terminal events stop the solve (scipy's ``brentq`` on DOP853's dense output), the state is set
-  exactly onto the boundary (``x = b - u_p + u_g`` for the mesh, ``u = +/- eta_b`` for a bearing;
+  onto the boundary (``x = b - u_p + u_g`` for the mesh, ``u = +/- eta_b`` for a bearing;
   velocities continuous) and the solve restarts in the neighbouring region.  The vector field is
   continuous across every switch: no saltation.
+* **Restart nudge.** The restart position is not exactly on the boundary but ``1e-14 (1 + s)``
+  inside the new region (``s`` the size of the terms of the switching function: ``|x| + |u_p|
+  + |u_g|`` for the mesh, ``eta_b`` for a bearing), so that the new region's switching function
+  starts strictly on its inner side.  With the state exactly on the boundary, a sojourn shorter
+  than DOP853's first step (a bearing touching its clearance for 9e-3 time units, say) ends that
+  step on the far side; scipy then locates the "event" at the start (``brentq`` with a zero end
+  point), and the restarts alternate between the two regions at one instant (measured: 31
+  zero-length sojourns in a row, a ``RuntimeError``).  The nudge changes the state by ~1e-14, far
+  below the tolerances; the vector field is continuous, so nothing else changes.
 * **Empty dead zones.** ``eta = 0`` (mesh) switches straight between ``+1`` and ``-1``, as
   ``reference.py``.  ``eta_b = 0`` (bearing): ``g_c(u, 0) = u`` on both sides, one linear law, so
   by default *no* switching function is watched and that bearing's switch count stays 0 (its label
   is ``+1`` or ``-1`` from the initial state and is kept); ``watch_zero_clearance=True`` switches
-  between ``+1`` and ``-1`` at ``u = 0`` instead (same trajectory, measured to 1e-12, but many
+  between ``+1`` and ``-1`` at ``u = 0`` instead (same trajectory: 3e-12 over 4 periods; many
   restarts when ``u`` oscillates about 0).  ``eta_b = inf`` (no bearing restoring force) keeps the
   bearing in region ``0``.
 * **Time pieces**: the solve is cut at every stiffness breakpoint ``n T + offset``
@@ -318,6 +327,12 @@ def initial_regions(t: float, y: Sequence[float], params: BearingParams | dict) 
 # --------------------------------------------------------------------------------------------------
 
 
+def _nudge(scale: float) -> float:
+    """How far into the new region a restart is placed: 1e-14 (1 + scale), ``scale`` the size of
+    the terms of the switching function (far above their rounding, far below the tolerances)."""
+    return 1e-14 * (1.0 + scale)
+
+
 def _events_table(p: BearingParams, watch_zero_clearance: bool):
     """``events_of(regions)`` for ``reference.reference_flow``: ``(h, direction, target, dh)``."""
 
@@ -336,7 +351,8 @@ def _events_table(p: BearingParams, watch_zero_clearance: bool):
         def onto(bound, new):
             def target(t, y, regions):
                 z = np.array(y, dtype=float)
-                z[0] = bound - z[2] + z[4]
+                side = 1.0 if new > regions[0] else -1.0
+                z[0] = bound + side * _nudge(abs(z[0]) + abs(z[2]) + abs(z[4])) - z[2] + z[4]
                 return (new,) + tuple(regions[1:]), z
             return target
 
@@ -367,7 +383,8 @@ def _events_table(p: BearingParams, watch_zero_clearance: bool):
         def onto(bound, new):
             def target(t, y, regions):
                 z = np.array(y, dtype=float)
-                z[i] = bound
+                side = 1.0 if new > regions[j] else -1.0
+                z[i] = bound + side * _nudge(abs(bound))
                 reg = list(regions)
                 reg[j] = new
                 return tuple(reg), z

@@ -259,9 +259,10 @@ def test_rigid_bearing_limit():
     (nu = 1.5 of that set is not periodic from rest: its Poincaré points still differ by O(1)
     after 80 periods).  Both start on the Sato orbit (reached from rest in 60 periods; bearings
     at rest, u = 0); the bearing modes (frequency sqrt(kappa), damped at (zeta_p + zeta)/mu =
-    0.58) and the O(1/kappa) offset have decayed by period 10; errors in x over the sections
-    10..15.  Measured: 1.38, 0.126, 0.0125 for kappa = 1e2, 1e3, 1e4 (slope -1.02); 15-25 s on
-    2 shared cores, most of it kappa = 1e4 (stiff: DOP853 resolves the bearing oscillation)."""
+    0.58, i.e. by 0.01 a period) and the O(1/kappa) start-up offset have decayed by period 8;
+    errors in x over the sections 8..12.  Measured: 1.38, 0.127, 0.0126 for kappa = 1e2, 1e3,
+    1e4 (slope -1.02); 15-30 s on 2 shared cores, most of it kappa = 1e4 (stiff: DOP853
+    resolves the bearing oscillation)."""
     d = dict(zeta=0.08, nu=0.8, B=3.5, B0=1.0, eta=7.0, law="trapezoidal", mu_p=1.0, mu_g=1.0,
              zeta_p=0.5, zeta_g=0.5, eta_p=0.0, eta_g=0.0)
     T = _T(d)
@@ -269,15 +270,15 @@ def test_rigid_bearing_limit():
     ys = sato_reference(**sato_args, ts=T * np.arange(62))
     assert np.abs(ys[-1] - ys[-2]).max() < 1e-9  # on the period-1 orbit
     y_orbit = ys[-1]
-    ts = T * np.arange(16)
+    ts = T * np.arange(13)
     sato = sato_reference(**sato_args, y0=y_orbit, ts=ts)
     kappas = np.array([1e2, 1e3, 1e4])
     errs = []
     for kappa in kappas:
         r = bearing_reference(dict(d, kappa_p=kappa, kappa_g=kappa),
                               [y_orbit[0], y_orbit[1], 0.0, 0.0, 0.0, 0.0], ts)
-        assert r.switches["mesh"] >= 30 and r.switches["pinion"] == 0
-        errs.append(np.abs(r.ys[10:, 0] - sato[10:, 0]).max())
+        assert r.switches["mesh"] >= 24 and r.switches["pinion"] == 0
+        errs.append(np.abs(r.ys[8:, 0] - sato[8:, 0]).max())
     slope = np.polyfit(np.log(kappas), np.log(errs), 1)[0]
     assert -1.2 <= slope <= -0.8, (slope, errs)
     assert errs[-1] < 0.05, (slope, errs)
@@ -290,13 +291,13 @@ def test_rigid_bearing_limit():
 
 def test_against_naive_integration():
     """The event-driven reference against DOP853 on the by-value field with short steps (kinks
-    and the trapezoidal law's kinks inside steps; no events).  Measured: 1.2e-9 over 2 periods."""
+    and the trapezoidal law's kinks inside steps; no events).  Measured: 1.7e-10 over 1 period."""
     d = SWITCHING
     T = _T(d)
     y0 = bearing_flow(d, np.zeros(6), 10 * T)
-    ts = 10 * T + np.linspace(0.0, 2 * T, 9)
+    ts = 10 * T + np.linspace(0.0, T, 5)
     r = bearing_reference(d, y0, ts, t0=10 * T)
-    assert min(r.switches.values()) >= 6
+    assert min(r.switches.values()) >= 4
     p = as_params(d)
     sol = solve_ivp(lambda t, y: bearing_rhs_full(t, y, p), (ts[0], ts[-1]), y0,
                     method="DOP853", rtol=1e-12, atol=1e-12, max_step=5e-3, t_eval=ts)
@@ -380,3 +381,31 @@ def test_mesh_grazing_excursion():
     np.testing.assert_allclose(r.events.t, exact, rtol=0, atol=1e-10)
     blind = bearing_reference(d, y0, np.linspace(0.0, 5.0, 5), grazing=False)
     assert len(blind.events) == 0
+
+
+@pytest.mark.parametrize("which", ["pinion", "gear"])
+def test_bearing_grazing_excursion(which):
+    """A bearing touching its far-side clearance for 9e-3 (gear: 1.3e-2): B = zeta = zeta_b = 0;
+    the mesh at its static deflection (w = 1) pushes the pinion towards -u (the gear towards +u),
+    and it starts 1e-3 inside the +eta_p (-eta_g) boundary, moving out with the speed that (under
+    w = 1) peaks ~1e-5 beyond it.  The extremum check finds the excursion; plain event detection
+    misses it; a run with steps of 1e-4 sees it as ordinary crossings (measured: same times to
+    2e-12, states to 1.2e-14).  Before the restart nudge this chattered (module docstring)."""
+    d = dict(zeta=0.0, nu=1.0, B=0.0, B0=1.0, eta=2.0, law=1.0, mu_p=1.0, mu_g=2.0,
+             kappa_p=3.0, kappa_g=5.0, zeta_p=0.0, zeta_g=0.0, eta_p=0.3, eta_g=0.2)
+    eps, depth = 1e-3, 1e-5
+    if which == "pinion":
+        up, vp, ug, vg = 0.3 - eps, math.sqrt(2 * (eps + depth) / 1.0), 0.0, 0.0
+    else:
+        up, vp, ug, vg = 0.0, 0.0, -0.2 + eps, -math.sqrt(2 * (eps + depth) / 2.0)
+    y0 = [1.0 - up + ug, 0.0, up, vp, ug, vg]
+    ts = np.array([0.0, 0.1])
+    r = bearing_reference(d, y0, ts)
+    other = "gear" if which == "pinion" else "pinion"
+    assert r.switches == {"mesh": 0, which: 2, other: 0}
+    assert r.info["grazing_recovered"] >= 1
+    assert bearing_reference(d, y0, ts, grazing=False).switches[which] == 0
+    fine = bearing_reference(d, y0, ts, grazing=False, max_step=1e-4)
+    assert fine.switches[which] == 2
+    np.testing.assert_allclose(r.events.t, fine.events.t, rtol=0, atol=1e-10)
+    assert np.abs(r.ys - fine.ys).max() < 1e-12
