@@ -146,6 +146,7 @@ def test_synthetic_data_equals_reference():
     np.testing.assert_allclose(by_rate.clean, ref_rate[:, 0], rtol=0, atol=1e-7)
 
 
+@pytest.mark.slow  # ~40 s; the default run keeps test_recovery_back_contact
 def test_recovery_separation():
     data = _data(SEPARATION)
     result = _fit(SEPARATION, data)
@@ -215,6 +216,7 @@ def test_stderr_matches_spread_chaotic():
     _spread_check(CHAOTIC, 10)
 
 
+@pytest.mark.slow  # ~50 s; the default run keeps the fits' recovery and reference tests
 def test_loss_gradient_against_finite_differences():
     data = _data(BACK_CONTACT)
     problem, u0, _ = _build_problem(_guess_model(BACK_CONTACT), data.t, data.te,

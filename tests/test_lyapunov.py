@@ -82,6 +82,7 @@ def test_linear_diagonal_ode_exact_and_sorted():
     assert np.all(np.asarray(r.spread) < 1e-8)
 
 
+@pytest.mark.slow  # ~17 s; test_ueda_duffing and the gear cases stay
 def test_lorenz():
     r = lyapunov_spectrum(lorenz, jnp.array([1.0, 1.0, 1.0]), 20, 5000, period=1.0, rtol=1e-9,
                           atol=1e-9)

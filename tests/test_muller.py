@@ -250,6 +250,7 @@ def test_poincare_every_z_periods_with_errors_drawn_from_a_key():
     assert np.max(np.abs(np.asarray(sec.ys) - ref)) < 1e-7
 
 
+@pytest.mark.slow  # ~17 s; the default run keeps test_muller_everywhere's sweep over a
 def test_vmap_over_a_equals_loop():
     model = MullerModel(**FIG8, f_pi=1.0, z=5, key=jax.random.key(1))
     values = jnp.asarray([0.0, 5.0, 20.0])

@@ -80,6 +80,7 @@ ORBIT_CASES = {
 
 
 # The period-3 case with pitch errors is slow (24 s): CI runs it with -m slow.
+@pytest.mark.slow  # ~30 s a case; the default run keeps test_muller's reference comparisons
 @pytest.mark.parametrize("case", [
     pytest.param(c, marks=pytest.mark.slow) if c == "period-3-pitch-errors" else c
     for c in ORBIT_CASES])

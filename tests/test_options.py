@@ -194,6 +194,7 @@ def test_switch_branch_takes_the_branchs_options_and_overrides(spy):
         gj.switch_branch(branch, 0, tol=1e-3)
 
 
+@pytest.mark.slow  # ~14 s; test_options' merge tests stay
 def test_a_shorthand_gives_the_same_flow_as_the_options():
     model = _model()
     T = float(model.period)
@@ -305,6 +306,7 @@ def test_a_failed_state_stays_failed():
     assert bool(ok.ok) and np.all(np.isfinite(np.asarray(ok.y)))
 
 
+@pytest.mark.slow  # ~35 s; the default run keeps test_sato's jacfwd of one period against the reference
 def test_jacfwd_through_advance_against_reference_finite_differences():
     model = _model(BACK_FLANK)
     T = 2 * math.pi / BACK_FLANK["nu"]

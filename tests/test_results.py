@@ -35,6 +35,7 @@ def _check_provenance(prov, entry, model_fields, **settings):
         assert prov[name] == value, name
 
 
+@pytest.mark.slow  # ~20 s; the default run keeps the sweep provenance and netCDF tests
 def test_provenance_of_poincare_lyapunov_and_their_use_under_jit():
     model = gj.SatoModel(**BASE)
     sec = gj.poincare(model, np.zeros(2), 5, 4, every=2, solver=diffrax.Tsit5())
@@ -60,6 +61,7 @@ def test_provenance_of_poincare_lyapunov_and_their_use_under_jit():
     assert json.loads(json.dumps(ode.provenance)) == ode.provenance
 
 
+@pytest.mark.slow  # ~30 s (a continuation); the default run keeps the sweep and poincare provenance tests
 def test_provenance_of_orbit_and_branch():
     model = gj.SatoModel(**BASE)
     opts = gj.IntegrationOptions(solver=diffrax.Tsit5(), rtol=1e-10, atol=1e-10)

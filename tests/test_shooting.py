@@ -58,7 +58,8 @@ def linear_steady_state(zeta, nu, B, B0, k, theta):
     return np.array([float(x), float(v)])
 
 
-@pytest.mark.parametrize("periods,segments,theta", [(1, 1, 0.0), (2, 3, 0.7)])
+@pytest.mark.parametrize("periods,segments,theta", [
+    (1, 1, 0.0), pytest.param(2, 3, 0.7, marks=pytest.mark.slow)])  # ~16 s; (1, 1) stays
 def test_linear_closed_form(periods, segments, theta):
     zeta, nu, B, B0, k = 0.05, 1.3, 0.3, 1.0, 1.0
     model = gj.SatoModel(zeta=zeta, nu=nu, B=B, B0=B0, eta=50.0, theta=theta, stiffness=k)
@@ -110,7 +111,10 @@ FD_CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(FD_CASES))
+@pytest.mark.parametrize("case", [
+    # ~25 s; the trapezoidal and back-flank cases stay in the default run
+    pytest.param(c, marks=pytest.mark.slow) if c == "paper-rectangular" else c
+    for c in FD_CASES])
 def test_monodromy_against_reference_fd(case):
     params, guess = FD_CASES[case]
     model = gj.SatoModel(**params)
@@ -251,6 +255,7 @@ def test_user_root_finder():
             find_periodic_orbit(model, [-1.0, 0.5], options=OPTIONS, root_finder=bad)
 
 
+@pytest.mark.slow  # ~14 s; the default run keeps the default Newton's shooting tests
 def test_root_solve_any_solver_and_final_state():
     """`root_solve` on a closed form: the root of (y0^2 + y1 - 2, y0 - y1^3) is (1, 1), with
     Jacobian [[2, 1], [1, -3]]. Every kind of optimistix solver works through its custom JVP

@@ -24,7 +24,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 # The reference engine's sweep is the same computation as a loop of `poincare` calls (bit for bit
 # up to the batch coupling of vmapped events); the lane engine agrees with it to the tolerance.
-@pytest.mark.parametrize("engine, tol", [("diffrax", 1e-12), ("lanes", 1e-8)])
+@pytest.mark.parametrize("engine, tol", [
+    pytest.param("diffrax", 1e-12, marks=pytest.mark.slow),  # ~30 s; the lanes case stays
+    ("lanes", 1e-8)])
 def test_sweep_equals_loop_of_poincare_calls(engine, tol):
     model = gj.SatoModel(**BASE)
     params = {"nu": np.array([1.2, 1.45, 1.7, 2.2, 2.6]), "B": np.array([3.5, 3.0, 2.5, 2.0, 3.5])}
@@ -39,8 +41,11 @@ def test_sweep_equals_loop_of_poincare_calls(engine, tol):
         np.testing.assert_allclose(res.ts[i], np.asarray(sec.ts), rtol=1e-15)
 
 
-@pytest.mark.parametrize("engine, solver", [("diffrax", diffrax.Tsit5()), ("lanes", None),
-                                            ("lanes", diffrax.Kvaerno5())])
+@pytest.mark.parametrize("engine, solver", [
+    # The diffrax and Kvaerno5 members are slow (~20 and ~35 s); the default run keeps the
+    # lane engine's default solver.
+    pytest.param("diffrax", diffrax.Tsit5(), marks=pytest.mark.slow), ("lanes", None),
+    pytest.param("lanes", diffrax.Kvaerno5(), marks=pytest.mark.slow)])
 def test_sweep_members_match_scipy_reference(engine, solver):
     # Values, not only sweep == loop: each member against the independent scipy reference,
     # built from the same literal set (the Fig. 1 set with nu swept), never from the model.
@@ -58,6 +63,7 @@ def test_sweep_members_match_scipy_reference(engine, solver):
     assert np.min(np.abs(np.diff(res.ys[:, -1, 0]))) > 1e-3  # nu acts: the members differ
 
 
+@pytest.mark.slow  # ~27 s; the default run keeps test_engine's smoothed-model reference test
 def test_sweep_of_smoothed_model_and_default_solver():
     model = gj.SatoModel(**BASE, smoothing=0.05)
     res = gj.sweep(model, {"zeta": np.array([0.05, 0.1])}, np.zeros(2), 1, 2, progress=False)
@@ -72,6 +78,7 @@ LYAP_NUS = np.array([1.2, 2.0, 2.6])  # periodic responses at zeta = 0.1 (no cha
 
 
 # The diffrax engine's variant is slow (37 s): CI runs it with -m slow.
+@pytest.mark.slow  # ~55 s; the default run keeps Lyapunov sweeps in test_bearing/test_nstate/test_user_model
 @pytest.mark.parametrize("engine", [pytest.param("diffrax", marks=pytest.mark.slow), "lanes"])
 def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum(engine):
     model = gj.SatoModel(**LYAP_BASE)
@@ -328,6 +335,7 @@ def test_sweep_result_round_trip(tmp_path):
 
 
 # The diffrax engine's variant is slow (22 s): CI runs it with -m slow.
+@pytest.mark.slow  # ~16 s; test_results keeps the non-scalar field's xarray/netCDF test
 @pytest.mark.parametrize("engine, tol", [pytest.param("diffrax", 1e-12, marks=pytest.mark.slow),
                                          ("lanes", 1e-8)])
 def test_sweep_over_a_non_scalar_field_equals_loop(engine, tol):

@@ -205,6 +205,7 @@ def test_batched_models_inside_the_package_still_work():
 # progress bars
 
 
+@pytest.mark.slow  # ~20 s; the sweep's pieces stay in test_results' checkpoint tests
 def test_lyapunov_progress_bar_and_pieces_are_bit_identical(capsys):
     opts = gj.IntegrationOptions(solver=diffrax.Tsit5())
     shown = gj.lyapunov_spectrum(MODEL, Y0, 3, 9, n_blocks=4, options=opts, progress=True)
