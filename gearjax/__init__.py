@@ -56,6 +56,7 @@ from ._models._base import (
     check_parameter as check_parameter,
     dynamic_load as dynamic_load,
 )
+from ._models.bearing import GearBearingModel as GearBearingModel
 from ._models.muller import (
     MullerModel as MullerModel,
     torques_to_excitation as torques_to_excitation,

@@ -433,7 +433,7 @@ def flow(model: AbstractPiecewiseModel, t0, t1, y0, *, options: IntegrationOptio
 
     - `model`: a gearjax model.
     - `t0`, `t1`: start and end times, `t1 >= t0`.
-    - `y0`: initial state `(x, v)`, shape `(2,)`.
+    - `y0`: initial state, shape `(model.n_state,)` (`(x, v)` for the one-mesh models).
     - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
       rtol = atol = 1e-9, the one set of defaults of gearjax). Its fields: the solver, the
       tolerances of the PID step-size controller, `max_steps` (step budget of each segment),
@@ -454,6 +454,7 @@ def flow(model: AbstractPiecewiseModel, t0, t1, y0, *, options: IntegrationOptio
     model = checked_model(model)
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
                          max_segments=max_segments, refine_events=refine_events)
+    _check_state(y0, n=model.n_state)
     y0 = jnp.asarray(y0)
     cfg = opts.config(_span_periods(model, t0, t1))
     t0 = jnp.asarray(t0, y0.dtype)
