@@ -237,3 +237,102 @@ def test_reduces_to_the_sato_model_like_one_over_kappa():
     slope = np.polyfit(np.log(kappas), np.log(diffs), 1)[0]
     assert abs(slope + 1.0) < 0.2, (slope, diffs)
     assert diffs[-1] < 5e-3
+
+
+# -- against the independent scipy reference (tests/reference_bearing.py) ------------------------
+
+# All three dead zones switching, back-flank contact included (tests/test_reference_bearing.py's
+# SWITCHING, a Fig. 1-like mesh at nu = 0.8): 46 mesh, 47 pinion and 66 gear-bearing switches in
+# 12 periods from rest; it settles on a period-1 orbit on the back flank (x = -14.96).
+SWITCHING = dict(zeta=0.08, nu=0.8, B=3.5, B0=1.0, eta=2.0, stiffness="trapezoidal", mu_p=1.0,
+                 mu_g=2.0, kappa_p=3.0, kappa_g=5.0, zeta_p=0.1, zeta_g=0.05, eta_p=0.3,
+                 eta_g=0.2)
+TRACE = (-2 * 0.08 - 2 * (0.1 + 0.08) / 1.0 - 2 * (0.05 + 0.08) / 2.0)
+TIGHT = dict(rtol=1e-12, atol=1e-12)
+
+
+def _period(p):
+    return 2 * math.pi / p["nu"]
+
+
+def test_poincare_points_against_the_reference():
+    from reference_bearing import bearing_reference, insensitive_sections
+
+    n = 12
+    y0 = np.zeros(6)
+    ref = bearing_reference(SWITCHING, y0, n * _period(SWITCHING))
+    assert min(ref.switches.values()) > 40  # every dead zone switches, often
+    m = gj.GearBearingModel(**SWITCHING)
+    ps = gj.poincare(m, jnp.asarray(y0), 1, n, **TIGHT)
+    # Where an error of 1e-11 (either integrator's, per period) cannot grow past 1e-7 (the
+    # reference's finite-difference sensitivity): here all twelve sections.
+    mask = insensitive_sections(SWITCHING, y0, n, 1e-11, 1e-7)
+    assert mask.sum() >= 10
+    diff = np.max(np.abs(np.asarray(ps.ys) - ref.section_states[1:]), axis=1)
+    assert np.all(diff[mask] < 1e-7), diff
+    # Measured: 3e-12 to 3e-11.
+
+
+@pytest.mark.slow  # the lane engine's compilation for 6 states: ~1 min on 2 cores
+def test_sweep_on_the_lane_engine_against_the_reference():
+    from reference_bearing import bearing_reference
+
+    nus = np.array([0.8, 1.1])
+    n = 6
+    m = gj.GearBearingModel(**SWITCHING)
+    res = gj.sweep(m, {"nu": jnp.asarray(nus)}, jnp.zeros(6), 1, n, engine="lanes",
+                   progress=False, **TIGHT)
+    assert np.all(np.asarray(res.ok))
+    for i, nu in enumerate(nus):
+        p = dict(SWITCHING, nu=float(nu))
+        ref = bearing_reference(p, np.zeros(6), n * _period(p))
+        diff = np.max(np.abs(np.asarray(res.ys[i]) - ref.section_states[1:]))
+        assert diff < 1e-7, (nu, diff)
+
+
+def _fd_close(ad, fd, tol=1e-6):
+    ad, fd = np.asarray(ad), np.asarray(fd)
+    return np.max(np.abs(ad - fd)) <= tol * max(1.0, np.max(np.abs(fd)))
+
+
+def test_monodromy_by_ad_against_finite_differences_of_the_reference():
+    from reference_bearing import bearing_monodromy_fd
+
+    m = gj.GearBearingModel(**SWITCHING)
+    T = _period(SWITCHING)
+    # A state 3 periods into the transient: the three dead zones switch in the next 2 periods.
+    y3 = np.asarray(gj.flow(m, 0.0, 3 * T, jnp.zeros(6), **TIGHT)[0])
+    jac = jax.jacfwd(lambda y: gj.flow(m, 3 * T, 5 * T, y, **TIGHT)[0])(jnp.asarray(y3))
+    fd = bearing_monodromy_fd(SWITCHING, y3, 2, h=1e-5, t0=3 * T)
+    assert _fd_close(jac, fd), np.max(np.abs(np.asarray(jac) - fd))
+    # Liouville: det = exp(trace * time), no saltation at the switches.
+    assert abs(np.linalg.det(np.asarray(jac)) / math.exp(TRACE * 2 * T) - 1) < 1e-6
+
+
+@pytest.mark.slow  # shooting with 6x6 tangents plus 12 reference runs: ~50 s on 2 cores
+def test_periodic_orbit_and_its_monodromy_against_the_reference():
+    from reference_bearing import bearing_flow, bearing_monodromy_fd
+
+    m = gj.GearBearingModel(**SWITCHING)
+    T = _period(SWITCHING)
+    guess = np.asarray(gj.flow(m, 0.0, 150 * T, jnp.zeros(6))[0])
+    orbit = gj.find_periodic_orbit(m, jnp.asarray(guess), **TIGHT)
+    assert bool(orbit.converged) and bool(orbit.stable)
+    y = np.asarray(orbit.y0)
+    assert y.shape == (6,) and np.asarray(orbit.monodromy).shape == (6, 6)
+    # The reference returns to the same state after one period ...
+    assert np.max(np.abs(bearing_flow(SWITCHING, y, T) - y)) < 1e-8
+    # ... and its finite-difference monodromy is the orbit's.
+    fd = bearing_monodromy_fd(SWITCHING, y, 1, h=1e-5)
+    assert _fd_close(orbit.monodromy, fd), np.max(np.abs(np.asarray(orbit.monodromy) - fd))
+    assert len(orbit.multipliers) == 6
+
+
+@pytest.mark.parametrize("smoothing", [None, pytest.param(0.05, marks=pytest.mark.slow)],
+                         ids=["exact", "smoothed"])  # (smoothed: one more compilation, ~30 s)
+def test_lyapunov_spectrum_sums_to_the_damping_trace(smoothing):
+    m = gj.GearBearingModel(**SWITCHING, smoothing=smoothing)
+    res = gj.lyapunov_spectrum(m, jnp.zeros(6), 2, 20, progress=False, **TIGHT)
+    assert res.exponents.shape == (6,)
+    # -2 zeta - 2 (zeta_p + zeta)/mu_p - 2 (zeta_g + zeta)/mu_g, from the literals.
+    assert abs(float(res.sum) - TRACE) < 1e-6, float(res.sum) - TRACE
