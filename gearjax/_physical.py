@@ -12,6 +12,9 @@ Units: lengths of the geometry in mm, backlash and transmission error in µm, IS
 N/(mm·µm), torque in N·m, speed in min⁻¹, inertia in kg·m². The dynamic quantities
 (`k_mean`, `m_red`, `omega_n`, `delta_st`, ...) are SI.
 
+With bearing stiffnesses (and damping, clearances, masses) it also maps the pair onto the gear
+pair on flexible bearings, `GearBearingModel` (`to_bearing_model`, `docs/models.md` §3).
+
 This is plain Python (floats, not traced): a design-time conversion, not part of the model.
 """
 
@@ -160,6 +163,15 @@ class SpurGearPair:
       amplitude is then the base pitch deviation $f_{pb} = f_{pt}\cos\alpha_t$ of the larger
       $f_{pt}$ of the two gears (the choice ISO 6336-1 makes for $K_v$). With neither, the
       transmission error is zero ($B = 0$).
+    - `bearing_stiffness1`, `bearing_stiffness2`: stiffness [N/m] of the bearings of gear 1 (the
+      driver, the pinion of `GearBearingModel`) and gear 2 along the line of action (the two
+      bearings of a shaft together); only `to_bearing_model` needs them (default None).
+    - `bearing_damping1`, `bearing_damping2`: viscous damping [N·s/m] of those bearings
+      (default 0: the bearing modes then decay through the mesh damping alone).
+    - `bearing_clearance1`, `bearing_clearance2`: radial clearance [µm] of those bearings, on
+      the line of action (a dead zone of ± the clearance; in µm, as the backlash; default 0).
+    - `mass1`, `mass2`: the masses [kg] that move with each gear's centre on its bearings;
+      `None` uses the solid cylinder of `inertias` ($\rho\pi b d_m^2/4$).
     """
 
     z1: int
@@ -192,6 +204,14 @@ class SpurGearPair:
     backlash_type: str = "normal"
     te_amplitude: float | None = None
     quality: int | None = None
+    bearing_stiffness1: float | None = None
+    bearing_stiffness2: float | None = None
+    bearing_damping1: float = 0.0
+    bearing_damping2: float = 0.0
+    bearing_clearance1: float = 0.0
+    bearing_clearance2: float = 0.0
+    mass1: float | None = None
+    mass2: float | None = None
 
     # -- validation ---------------------------------------------------------------------------
 
@@ -263,6 +283,22 @@ class SpurGearPair:
             value = getattr(self, name)
             if value is not None and value <= 0:
                 _fail(name, value, f"{name} > 0 [mm], or None")
+        for i in (1, 2):
+            checks = ((f"bearing_stiffness{i}", True, True, "[N/m], or None"),
+                      (f"mass{i}", True, True, "[kg], or None for a solid blank"),
+                      (f"bearing_damping{i}", False, False, "[N s/m]"),
+                      (f"bearing_clearance{i}", False, False, "[um]"))
+            for name, optional, positive, unit in checks:
+                value = getattr(self, name)
+                if value is None and optional:
+                    continue
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                        not math.isfinite(value):
+                    _fail(name, value, "a finite real number")
+                if positive and value <= 0:
+                    _fail(name, value, f"{name} > 0 {unit}")
+                if not positive and value < 0:
+                    _fail(name, value, f"{name} >= 0 {unit}")
 
     def _check_geometry(self):
         # The centre distance, before anything that depends on the working pressure angle.
@@ -518,6 +554,19 @@ class SpurGearPair:
         return tuple(out)
 
     @property
+    def masses(self) -> tuple[float, float]:
+        r"""$(m_1, m_2)$ [kg] moving with the gears' centres: as given (`mass1`, `mass2`), or the
+        solid cylinder $\rho\pi b d_m^2/4$ with $d_m = (d_a + d_f)/2$ (as `inertias`)."""
+        out = []
+        for i, given in enumerate((self.mass1, self.mass2)):
+            if given is not None:
+                out.append(given)
+            else:
+                d_m = 0.5e-3 * (self.tip_diameters[i] + self.root_diameters[i])
+                out.append(self.density * math.pi * 1e-3 * self.b * d_m ** 2 / 4.0)
+        return tuple(out)
+
+    @property
     def m_red(self) -> float:
         r"""Equivalent mass on the line of action $m_1m_2/(m_1+m_2)$, $m_i = I_i/r_{bi}^2$ [kg]."""
         (i1, i2), (r1, r2) = self.inertias, self.base_radii_m
@@ -708,3 +757,52 @@ class SpurGearPair:
         params.update(a=a, b=b)
         params.update(overrides)
         return MullerModel(**params)
+
+    def to_bearing_model(self, stiffness: str = "trapezoidal", **overrides):
+        r"""A `gearjax.GearBearingModel` of this pair on its bearings (`docs/models.md` §3).
+
+        The mesh is mapped with the scales of `to_dimensionless` (`scales(stiffness)`: stiffness
+        $k_{ref}$, time $1/\omega_{ref}$, length $\delta_{ref}$, equivalent mass
+        $m_e = m_{red}$): $\zeta$, $\nu$, $B_0 = 1$, $\eta$ and $\varepsilon$ are those of
+        `to_dimensionless`. Gear 1 (the driver) is the pinion, gear 2 the gear:
+
+        $$\mu_i = \frac{m_i}{m_{red}},\quad \kappa_i = \frac{k_{b,i}}{k_{ref}},\quad
+        \zeta_i = \frac{c_{b,i}}{2 m_{red}\,\omega_{ref}},\quad
+        \eta_i = \frac{c_{r,i}}{\delta_{ref}}$$
+
+        ($m_i$ = `masses`, $k_{b,i}$, $c_{b,i}$, $c_{r,i}$ the bearing stiffness, damping and
+        clearance). **The excitation** differs from `to_dimensionless`'s: in §3 the mesh damper
+        acts on the mesh deflection $\delta$, which contains the transmission error $e(t)$, so
+        the error enters only through $-m_e\ddot e$ and $B = \nu^2 e/\delta_{ref}$ (the Sato
+        mapping's damper acts on the rigid-body coordinate and adds $-c\dot e$, a factor
+        $\sqrt{1 + 4\zeta^2/\nu^2}$ on $B$: 0.4 % at $\zeta = 0.07$, $\nu = 1.5$).
+        $\theta = 0$ as there.
+
+        **Arguments:**
+
+        - `stiffness`: `"trapezoidal"`, `"rectangular"`, `"sinusoidal"` or `"constant"`.
+        - `**overrides`: keyword arguments of `GearBearingModel` that replace the mapped ones.
+
+        **Returns:** the `GearBearingModel`. Raises `ValueError` naming `bearing_stiffness1` or
+        `bearing_stiffness2` when it was not given.
+        """
+        from gearjax import GearBearingModel  # lazy: the model package imports jax
+
+        for name in ("bearing_stiffness1", "bearing_stiffness2"):
+            if getattr(self, name) is None:
+                _fail(name, None, f"{name} > 0 [N/m] (to_bearing_model needs the bearings)")
+        params = self.to_dimensionless(stiffness)
+        s = self.scales(stiffness)
+        delta_um = s["delta_ref"] * 1e6
+        m_e, k_ref, omega = self.m_red, s["k_ref"], s["omega_ref"]
+        params["B"] = self.transmission_error / delta_um * params["nu"] ** 2
+        params["stiffness"] = 1.0 if stiffness == "constant" else stiffness
+        (m1, m2) = self.masses
+        params.update(
+            mu_p=m1 / m_e, mu_g=m2 / m_e,
+            kappa_p=self.bearing_stiffness1 / k_ref, kappa_g=self.bearing_stiffness2 / k_ref,
+            zeta_p=self.bearing_damping1 / (2 * m_e * omega),
+            zeta_g=self.bearing_damping2 / (2 * m_e * omega),
+            eta_p=self.bearing_clearance1 / delta_um, eta_g=self.bearing_clearance2 / delta_um)
+        params.update(overrides)
+        return GearBearingModel(**params)

@@ -325,3 +325,60 @@ def test_to_muller_model_pitch_errors_from_the_quality_grade():
         graded.to_muller_model()
     with pytest.raises(ValueError, match="key"):
         pair.to_muller_model(key=jax.random.key(0))  # no grade: no pitch errors to draw
+
+
+# -- the pair on its bearings: to_bearing_model -----------------------------------------------
+
+
+def test_bearing_model_by_hand():
+    pair = _spur_example(bearing_stiffness1=2e9, bearing_stiffness2=3e9, bearing_damping1=4e3,
+                         bearing_damping2=6e3, bearing_clearance1=10.0, bearing_clearance2=20.0,
+                         mass1=2.5, mass2=9.0)
+    model = pair.to_bearing_model()
+    # The scales of the worked example, from the pair's own (tested) mesh quantities.
+    eps, k_mean, m_red = pair.contact_ratio, pair.k_mean, pair.m_red
+    k_bar = 0.6 + 0.36 * (eps - 1)
+    k_ref = k_mean / k_bar
+    omega_ref = math.sqrt(k_ref / m_red)
+    delta_ref = 200.0 / (0.040 * math.cos(math.radians(20))) / k_ref
+    nu = 2 * math.pi * 20 * 6000 / 60 / omega_ref
+    want = dict(mu_p=2.5 / m_red, mu_g=9.0 / m_red, kappa_p=2e9 / k_ref, kappa_g=3e9 / k_ref,
+                zeta_p=4e3 / (2 * m_red * omega_ref), zeta_g=6e3 / (2 * m_red * omega_ref),
+                eta_p=10e-6 / delta_ref, eta_g=20e-6 / delta_ref, nu=nu, B0=1.0,
+                zeta=0.07 * math.sqrt(k_bar), eta=100e-6 / delta_ref, contact_ratio=eps,
+                B=5e-6 / delta_ref * nu**2)  # the damper acts on the mesh deflection (§3)
+    for name, value in want.items():
+        assert float(getattr(model, name)) == pytest.approx(value, rel=1e-12), name
+    assert model.stiffness == "trapezoidal"
+    # The mesh fields other than B are to_sato_model's.
+    sato = pair.to_sato_model()
+    for name in ("zeta", "nu", "B0", "eta", "contact_ratio"):
+        assert float(getattr(model, name)) == float(getattr(sato, name))
+    assert pair.to_bearing_model("constant", theta=0.3).stiffness == "constant"
+    assert float(pair.to_bearing_model(eta_g=0.0).eta_g) == 0.0
+
+
+def test_bearing_masses_default_to_solid_cylinders():
+    pair = _spur_example(bearing_stiffness1=1e9, bearing_stiffness2=1e9)
+    d_m1 = 0.5e-3 * (88.0 + 70.0)  # (d_a + d_f)/2 of z = 20, m = 4: 88 and 70 mm
+    assert pair.masses[0] == pytest.approx(7830.0 * math.pi * 0.040 * d_m1**2 / 4, rel=1e-12)
+    assert float(pair.to_bearing_model().mu_p) == pytest.approx(pair.masses[0] / pair.m_red)
+
+
+@pytest.mark.parametrize("name, value, allowed", [
+    ("bearing_stiffness1", 0.0, "bearing_stiffness1 > 0"),
+    ("bearing_stiffness2", -1e9, "bearing_stiffness2 > 0"),
+    ("bearing_damping1", -1.0, "bearing_damping1 >= 0"),
+    ("bearing_clearance2", -5.0, "bearing_clearance2 >= 0"),
+    ("mass1", 0.0, "mass1 > 0"), ("mass2", math.nan, "finite")])
+def test_bad_bearing_inputs(name, value, allowed):
+    with pytest.raises(ValueError, match=name) as e:
+        _spur_example(**{name: value})
+    assert allowed in str(e.value)
+
+
+def test_bearing_model_needs_the_bearing_stiffness():
+    with pytest.raises(ValueError, match="bearing_stiffness1"):
+        _spur_example().to_bearing_model()
+    with pytest.raises(ValueError, match="bearing_stiffness2"):
+        _spur_example(bearing_stiffness1=1e9).to_bearing_model()
