@@ -18,7 +18,9 @@ command without `--set` reproduces a figure: `--model sato` is the set of the pa
 stiffness law), `--model muller` the set of its Fig. 8 (`gearjax.MULLER_CASES`, `fig8`: the
 README's Müller model without its pitch errors, which `--set f_pi=2 --set z=17 --set seed=0`
 adds). Until issue 14 the command line had a default ζ = 0.02 of its own, the set of no figure.
-`--set name=value` changes one parameter of that set.
+`--set name=value` changes one parameter of that set. `--model bearing` is the gear pair on
+flexible bearings (`gearjax.GearBearingModel`, 6 states) with the Fig. 1 mesh and the class's
+default bearings; `--set kappa_p=...`, `--set eta_g=...` etc. change them.
 
 **Errors.** A user error (a malformed or out-of-range option, an unknown parameter, a missing
 or unreadable data file, a value the model refuses) prints one line
@@ -45,10 +47,11 @@ import sys
 # on the command line (a second run loads the compiled engines instead of compiling them).
 _COMPILE_CACHE = True
 
-_MODELS = ("sato", "muller")
+_MODELS = ("sato", "muller", "bearing")
 _SOLVERS = ("kvaerno5", "tsit5", "dopri5", "dopri8")
 # The paper's parameter set of each --model (a `gearjax.PaperCase` name).
-_DEFAULT_CASE = dict(sato="fig1", muller="fig8")
+# (bearing: the Fig. 1 mesh on the default bearings of `gearjax.GearBearingModel`.)
+_DEFAULT_CASE = dict(sato="fig1", muller="fig8", bearing="fig1")
 
 
 def _setup_jax(devices: int | None = None):
@@ -272,7 +275,7 @@ def _parameter_names(kind):
     Müller model's per-tooth arrays and key come from `z`, `seed`, `f_pi`)."""
     import gearjax as gj
 
-    cls = dict(sato=gj.SatoModel, muller=gj.MullerModel)[kind]
+    cls = dict(sato=gj.SatoModel, muller=gj.MullerModel, bearing=gj.GearBearingModel)[kind]
     names = [n for n in inspect.signature(cls).parameters
              if n not in ("key", "pitch_errors", "pair_stiffness")]
     return names + (["seed"] if kind == "muller" else [])
@@ -281,7 +284,7 @@ def _parameter_names(kind):
 def _default_model_text(kind):
     """`the paper's Fig. 1 set: zeta=0.08, ...` for the help of --model and --set."""
     case = _default_case(kind)
-    model = case.model()
+    model = _case_model(kind)
     # (`z` of a model without pitch errors is 1: no number of teeth to show.)
     names = [n for n in _parameter_names(kind) if hasattr(model, n) and n != "z"]
     shown = []
@@ -297,7 +300,24 @@ def _default_model_text(kind):
         shown.append(f"{n}={value}")
     if kind == "muller":
         shown.append("no pitch errors")
+    if kind == "bearing":
+        return (f"the paper's {case.title.split(' (')[0]} mesh on flexible bearings "
+                f"({', '.join(shown)})")
     return f"the paper's {case.title.split(' (')[0]} set ({', '.join(shown)})"
+
+
+def _case_model(kind, **params):
+    """The default model of `--model kind` with `params` on top: the paper case's model, or
+    for `bearing` a `gearjax.GearBearingModel` with the Fig. 1 case's mesh parameters (the
+    paper's common values and the case's own) and the class's default bearings."""
+    import gearjax as gj
+
+    from ._paper import _COMMON
+
+    case = _default_case(kind)
+    if kind == "bearing":
+        return gj.GearBearingModel(**{**_COMMON, **case.params, **params})
+    return case.model(**params)
 
 
 def _build_model(kind, settings):
@@ -319,7 +339,7 @@ def _build_model(kind, settings):
                 raise _UsageError(f"--set {name}={value}: allowed an integer for {name}")
             params[name] = int(value)
     try:
-        return _default_case(kind).model(**params)
+        return _case_model(kind, **params)
     except ValueError as e:
         if not settings:
             raise
@@ -458,9 +478,10 @@ def _cmd_sweep(args):
     opts = _integration(args)
     checkpoint = _checkpoint_dir(args)
     try:
-        res = gj.sweep(model, params, np.zeros(2), args.transient, args.record, options=opts,
-                       every=args.every, chunk_size=args.chunk_size, checkpoint=checkpoint,
-                       progress=True, lyapunov=args.lyapunov, classify=args.classify)
+        res = gj.sweep(model, params, np.zeros(model.n_state), args.transient, args.record,
+                       options=opts, every=args.every, chunk_size=args.chunk_size,
+                       checkpoint=checkpoint, progress=True, lyapunov=args.lyapunov,
+                       classify=args.classify)
     except KeyboardInterrupt:
         sys.stderr.write("\n")  # off the progress bar's line
         if checkpoint is None:
@@ -586,15 +607,29 @@ def _distinct_points(ys, tol=1e-5):
                      for pts in ys])
 
 
+def _parse_guess(text, n=None):
+    """`--guess`: comma-separated numbers, `n` of them (the model's `n_state`) when given."""
+    what = "x,v" if n in (None, 2) else f"{n} numbers (the model's state, x,v,u_p,u_p',...)"
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise _UsageError(f"--guess {text!r} is malformed; allowed: {what}") from None
+    if n is not None and len(values) != n:
+        raise _UsageError(f"--guess {text!r} has {len(values)} numbers; allowed: {what}")
+    return values
+
+
 def _initial_guess(model, args, opts):
-    """The orbit guess: --guess x,v, else the state after --transient periods of simulation."""
+    """The orbit guess: --guess (the model's state), else the state after --transient periods
+    of simulation from rest."""
     import numpy as np
 
     import gearjax as gj
 
     if args.guess:
-        return np.array(_parse_pair("--guess", args.guess, "x,v"))
-    sec = gj.poincare(model, np.zeros(2), args.transient, 1, every=args.periods, options=opts)
+        return np.array(_parse_guess(args.guess, model.n_state))
+    sec = gj.poincare(model, np.zeros(model.n_state), args.transient, 1, every=args.periods,
+                      options=opts)
     return np.asarray(sec.ys[0])
 
 
@@ -626,7 +661,7 @@ def _print_and_save(info, args, filename, prov):
 
 def _cmd_orbit(args):
     if args.guess:
-        _parse_pair("--guess", args.guess, "x,v")
+        _parse_guess(args.guess)
     settings = _parse_set(args.set)
     _setup_jax()
     model = _build_model(args.model, settings)
@@ -639,7 +674,7 @@ def _cmd_orbit(args):
 def _cmd_continue(args):
     lo, hi = _parse_pair("--bounds", args.bounds, "lo,hi")
     if args.guess:
-        _parse_pair("--guess", args.guess, "x,v")
+        _parse_guess(args.guess)
     settings = _parse_set(args.set)
     _setup_jax()
     model = _build_model(args.model, settings)
@@ -721,11 +756,12 @@ def _cmd_lyapunov(args):
     import gearjax as gj
 
     opts = _integration(args)
-    res = gj.lyapunov_spectrum(model, np.zeros(2), args.transient, args.periods, options=opts)
+    res = gj.lyapunov_spectrum(model, np.zeros(model.n_state), args.transient, args.periods,
+                               options=opts)
     # Sections every period of the excitation: z mesh periods for a Müller model with pitch
     # errors on z teeth, else one.
     every = int(getattr(model, "error_period", 1))
-    sec = gj.poincare(model, np.zeros(2), -(-args.transient // every), args.record,
+    sec = gj.poincare(model, np.zeros(model.n_state), -(-args.transient // every), args.record,
                       every=every, options=opts)
     cls = gj.classify(np.asarray(sec.ys)[None], np.asarray(res.exponents)[None],
                       np.asarray(res.spread)[None],
@@ -733,6 +769,9 @@ def _cmd_lyapunov(args):
     info = dict(exponents=np.asarray(res.exponents).tolist(),
                 spread=np.asarray(res.spread).tolist(), sum=float(res.sum),
                 minus_two_zeta=-2 * float(model.zeta),
+                # The divergence of the vector field, the exponents' exact sum (-2 zeta for
+                # the one-mesh models).
+                damping_trace=float(getattr(model, "damping_trace", -2 * model.zeta)),
                 regime=gj.Regime(int(np.asarray(cls.code)[0])).name,
                 period=int(np.asarray(cls.period)[0]) * every, section_every=every)
     _print_and_save(info, args, "lyapunov.json", _provenance(args, model, opts))
@@ -751,12 +790,15 @@ def _api_default(function, name):
 def _add_model_options(p, what="model parameter"):
     p.add_argument("--model", default="sato", choices=_MODELS,
                    help="the gear model, on the paper's parameters: sato: "
-                        f"{_default_model_text('sato')}; muller: {_default_model_text('muller')}")
+                        f"{_default_model_text('sato')}; muller: {_default_model_text('muller')}; "
+                        f"bearing (gearjax.GearBearingModel, 6 states): "
+                        f"{_default_model_text('bearing')}")
     p.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help=f"{what} on top of --model's set (repeatable, each name once; a "
                         "number, or for sato's stiffness trapezoidal, rectangular, sinusoidal); "
                         f"names: sato: {', '.join(_parameter_names('sato'))}; muller: "
-                        f"{', '.join(_parameter_names('muller'))} (default: none, the paper's "
+                        f"{', '.join(_parameter_names('muller'))}; bearing: "
+                        f"{', '.join(_parameter_names('bearing'))} (default: none, the paper's "
                         "set as it is)")
 
 
@@ -787,7 +829,8 @@ def _add_orbit_options(p):
                    default=_api_default(gj.find_periodic_orbit, "segments"),
                    help="multiple-shooting segments")
     p.add_argument("--guess", default=None, metavar="X,V",
-                   help="initial guess of the orbit's state at t = 0 (default: the state after "
+                   help="initial guess of the orbit's state at t = 0, the model's n_state "
+                        "numbers (x,v; six for --model bearing) (default: the state after "
                         "--transient periods of simulation from rest)")
     p.add_argument("--transient", type=_count(0), default=200,
                    help="orbit periods (of --periods mesh periods) simulated from rest for "

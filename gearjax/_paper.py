@@ -145,7 +145,9 @@ def distinct_points(points, tol=1e-5) -> int:
     of one already counted is not counted again (a period-p response has p; NaN points are
     left out). Greedy clustering rather than rounding: two points that straddle a rounding
     boundary would count twice."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    points = np.asarray(points, dtype=float)
+    # Points of any state dimension (the last axis; a flat array is taken as (x, v) pairs).
+    pts = points.reshape(-1, points.shape[-1] if points.ndim > 1 else 2)
     pts = pts[np.all(np.isfinite(pts), axis=-1)]
     if pts.size == 0:
         return 0

@@ -170,8 +170,9 @@ class SweepResult:
         axis values as coordinates); for a list sweep `member` (coordinate 0..batch-1), with
         each swept parameter a coordinate along it (a non-scalar field such as
         `pitch_errors`, `(batch, z)`, adds a dimension `pitch_errors_dim0`); then `record`
-        (the recorded sections), `state` (coordinate `["x", "v"]`) and, with exponents,
-        `exponent` (coordinate `[1, 2]`: $\lambda_1$, $\lambda_2$).
+        (the recorded sections), `state` (coordinate `["x", "v"]`; for a model of another
+        `n_state` the indices `0..n_state-1`) and, with exponents, `exponent` (coordinate
+        `[1, ..., n_state]`: $\lambda_1$, $\lambda_2$, ...).
 
         **Data variables:** `points` (the Poincaré points, `ys`), `ts`, `status`,
         `num_steps`, `num_events`, and `exponents`, `spread`, `regime`, `period` where
@@ -203,7 +204,10 @@ class SweepResult:
         data = dict(points=var(self.ys, "record", "state"), ts=var(self.ts, "record"),
                     status=var(self.status), num_steps=var(self.num_steps),
                     num_events=var(self.num_events))
-        coords["state"] = ["x", "v"]
+        # (x, v) for the one-mesh models; the state's index for other state dimensions (the
+        # result does not hold the model, whose docstring names its states).
+        n_state = np.shape(self.ys)[-1]
+        coords["state"] = ["x", "v"] if n_state == 2 else np.arange(n_state)
         for k in self._OPTIONAL:
             value = getattr(self, k)
             if value is not None:

@@ -332,12 +332,14 @@ def test_every_option_has_help_with_its_default():
         options = {o for a in commands[name]._actions for o in a.option_strings}
         assert {"--solver", "--rtol", "--atol"} <= options, name
         model = [a for a in commands[name]._actions if "--model" in a.option_strings]
-        assert name == "paper" or tuple(model[0].choices) == ("sato", "muller")
+        assert name == "paper" or tuple(model[0].choices) == ("sato", "muller", "bearing")
     assert "--chunk-size" in {o for a in commands["sweep"]._actions for o in a.option_strings}
     # The help states the default model with its numbers.
     help_text = " ".join(commands["sweep"].format_help().split())
     assert "Fig. 1 set (zeta=0.08, nu=1.5, B=3.5, B0=1, eta=7" in help_text
     assert "stiffness=trapezoidal" in help_text
+    assert "bearing (gearjax.GearBearingModel, 6 states): the paper's Fig. 1 mesh" in help_text
+    assert "kappa_p=5" in help_text and "bearing: zeta, nu, B, B0, eta" in help_text
 
 
 @pytest.mark.parametrize("command", _INTEGRATING)
@@ -446,3 +448,49 @@ def test_lyapunov_command_is_the_public_calls(cli, tmp_path, capsys):
     # Printed too, without the provenance.
     printed = json.loads(capsys.readouterr().out)
     assert printed == {k: v for k, v in info.items() if k != "provenance"}
+
+
+# ---------------------------------------------------------------------------------------------
+# --model bearing: the gear pair on flexible bearings (gearjax.GearBearingModel, 6 states)
+
+
+def test_lyapunov_command_on_the_bearing_model(cli, tmp_path):
+    assert cli(["lyapunov", "--model", "bearing", "--set", "kappa_p=20", "--set", "eta_g=0.1",
+                "--set", "zeta_g=0.2", "--transient", "5", "--periods", "10", "--record", "4",
+                "--rtol", "1e-11", "--atol", "1e-11", "--out", str(tmp_path)]) == 0
+    info = json.loads((tmp_path / "lyapunov.json").read_text())
+    assert len(info["exponents"]) == 6
+    # The Fig. 1 mesh (zeta = 0.08) on the default bearings (mu = 1, zeta_p = 0.05) with
+    # zeta_g = 0.2: trace -2 zeta - 2 (zeta_p + zeta)/mu_p - 2 (zeta_g + zeta)/mu_g.
+    trace = -2 * 0.08 - 2 * (0.05 + 0.08) - 2 * (0.2 + 0.08)
+    assert abs(info["damping_trace"] - trace) < 1e-14
+    assert abs(info["sum"] - trace) < 1e-6
+    model = info["provenance"]["model"]
+    assert model["kappa_p"] == 20.0 and model["eta_g"] == 0.1 and model["eta"] == 7.0
+    assert model["kappa_g"] == 5.0 and model["nu"] == 1.5
+
+
+def test_bearing_model_errors_name_the_parameter(cli_error):
+    code, err = cli_error(["orbit", "--model", "bearing", "--set", "kappa_g=-1"])
+    assert code == 2 and "kappa_g = -1.0 is out of range" in err and "kappa_g > 0" in err
+    code, err = cli_error(["orbit", "--model", "bearing", "--guess", "1,0"])
+    assert code == 2 and "--guess '1,0'" in err and "6 numbers" in err
+    code, err = cli_error(["orbit", "--model", "bearing", "--set", "kappa=3"])
+    assert code == 2 and "kappa_p" in err and "eta_g" in err
+
+
+@pytest.mark.slow  # the lane engine's compilation for 6 states, ~1 min
+def test_sweep_command_on_the_bearing_model_against_the_reference(cli, tmp_path):
+    from reference_bearing import bearing_reference
+
+    assert cli(["sweep", "--model", "bearing", "--param", "nu=0.8,1.1", "--set", "eta_p=0.3",
+                "--set", "eta_g=0.2", "--set", "eta=2", "--transient", "1", "--record", "3",
+                "--rtol", "1e-12", "--atol", "1e-12", "--out", str(tmp_path)]) == 0
+    with np.load(tmp_path / "sweep.npz") as z:
+        ys, status, nus = z["ys"], z["status"], z["param_nu"]
+    assert np.all(status == 0) and ys.shape == (2, 3, 6)
+    for i, nu in enumerate(nus):
+        p = dict(CLI_DEFAULTS, eta=2.0, nu=float(nu), mu_p=1.0, mu_g=1.0, kappa_p=5.0,
+                 kappa_g=5.0, zeta_p=0.05, zeta_g=0.05, eta_p=0.3, eta_g=0.2)
+        ref = bearing_reference(p, np.zeros(6), 3 * 2 * np.pi / nu)  # sections 0, T, 2T, 3T
+        assert np.max(np.abs(ys[i] - ref.section_states[1:])) < 1e-7

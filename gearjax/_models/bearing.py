@@ -339,6 +339,14 @@ class GearBearingModel(AbstractPiecewiseModel):
         return jnp.stack([delta, delta + self.eta, -up - self.eta_p, self.eta_p - up,
                           ug - self.eta_g, ug + self.eta_g], axis=-1)
 
+    @property
+    def damping_trace(self) -> Float[Array, ""]:
+        r"""The divergence of the vector field, $-2\zeta - 2(\zeta_p + \zeta)/\mu_p
+        - 2(\zeta_g + \zeta)/\mu_g$, the same in every contact mode and stiffness piece: the
+        exact sum of the six Lyapunov exponents (`docs/models.md` §3)."""
+        return (-2 * self.zeta - 2 * (self.zeta_p + self.zeta) / self.mu_p
+                - 2 * (self.zeta_g + self.zeta) / self.mu_g)
+
     def static_equilibrium(self) -> Float[Array, " 6"]:
         r"""The static equilibrium for $B = 0$ and a constant stiffness $k_0$, all flanks and
         bearings loaded ($B_0 > 0$; `docs/models.md` §3): $\delta = B_0/k_0$,
