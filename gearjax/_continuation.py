@@ -19,10 +19,20 @@ with $\lambda$, which the flow differentiates exactly.
 $\psi_{-} = \det(M + I)$ (a real multiplier through $-1$) and $\tau_\lambda$ (the parameter
 component of the tangent). A sign change of $\psi_+$ with a sign change of $\tau_\lambda$ is a
 *fold*, without one a *branch point*; a sign change of $\psi_-$ is a *period doubling*. (A
-Neimark-Sacker bifurcation cannot occur in these damped two-state models: a complex pair has
-$|\mu|^2 = \det M = e^{-2\zeta pT} < 1$.) Each one is located by a root solve along the branch:
+Neimark-Sacker bifurcation cannot occur in the damped two-state models: a complex pair has
+$|\mu|^2 = \det M = e^{-2\zeta pT} < 1$. A model with more states can have one, a complex
+pair crossing the unit circle; it is not located, but `Branch.stable` and the multipliers show
+it.) Each one is located by a root solve along the branch:
 Illinois false position in the arclength $s$ between the two bracketing points, the test function
 being evaluated at the point re-corrected on the branch at every trial $s$, not interpolated.
+
+**Grazing** of each of the model's switching functions (`model.switching_functions`, named by
+`model.switching_names`): the minimum of each over the orbit's period is recorded at every point
+(`Branch.grazing_tests`, one column per switching function); a sign change is a grazing of kind
+`f"grazing_{name}"` (`"grazing_separation"`, `"grazing_back_flank"` for the one-mesh gear
+models), located by Newton on the grazing system (`gearjax/_grazing.py`).
+
+The state has `model.n_state` components, so $Y$ has $n m$ entries, $n$ = `n_state`.
 
 **Branch switching** at a period doubling: the period-$2p$ branch leaves the period-$p$ branch
 in the direction $(w, 0)$, $w$ the eigenvector of the multiplier $-1$ (propagated along the
@@ -40,7 +50,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, Float
-from ._grazing import BACK_FLANK, SEPARATION, locate_grazing, orbit_minimum
+from ._grazing import grazing_kinds, locate_grazing, orbit_minimum, switching_names
 from ._integrate import check_count
 from ._models._base import AbstractPiecewiseModel, checked_model
 from ._newton import check_root_finder, root_solve
@@ -66,9 +76,8 @@ __all__ = ["BifurcationPoint", "Branch", "continuation", "switch_branch"]
 FOLD = "fold"
 PERIOD_DOUBLING = "period_doubling"
 BRANCH_POINT = "branch_point"
-GRAZING_SEPARATION = "grazing_separation"
+GRAZING_SEPARATION = "grazing_separation"  # the one-mesh gear models' grazing kinds
 GRAZING_BACK_FLANK = "grazing_back_flank"
-_GRAZING_KINDS = {SEPARATION: GRAZING_SEPARATION, BACK_FLANK: GRAZING_BACK_FLANK}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,13 +88,15 @@ class BifurcationPoint:
 
     - `kind`: `"fold"` (a multiplier through +1 with the parameter turning back),
       `"branch_point"` (a multiplier through +1, the parameter not turning back),
-      `"period_doubling"` (a real multiplier through -1), `"grazing_separation"` (the orbit
-      touches the tooth-separation boundary $h_s = 0$ tangentially: the onset of separation)
-      or `"grazing_back_flank"` (it touches the back-flank boundary $h_b = 0$: the onset of
-      back-flank contact); see `gearjax/_grazing.py`.
+      `"period_doubling"` (a real multiplier through -1), or `f"grazing_{name}"` (the orbit
+      touches the boundary of the model's switching function `name` tangentially, `name` one
+      of `model.switching_names`): for the one-mesh gear models `"grazing_separation"` (the
+      tooth-separation boundary $h_s = 0$: the onset of separation) and
+      `"grazing_back_flank"` (the back-flank boundary $h_b = 0$: the onset of back-flank
+      contact); see `gearjax/_grazing.py`.
     - `param`, `param_value`: the continuation parameter and its located value.
-    - `y`: the orbit's state on the section at the bifurcation, shape `(2,)`.
-    - `segment_states`: the shooting states there, shape `(m, 2)`.
+    - `y`: the orbit's state on the section at the bifurcation, shape `(n_state,)`.
+    - `segment_states`: the shooting states there, shape `(m, n_state)`.
     - `multipliers`: the Floquet multipliers there (complex, decreasing modulus).
     - `test_value`: the test function at the located point, near zero: $\\det(M \\mp I)$, or
       for a grazing the minimum of the switching function over the orbit's period.
@@ -121,7 +132,7 @@ class BifurcationPoint:
     def __repr__(self):
         mu = ", ".join(f"{m.real:+.6f}{m.imag:+.6f}j" for m in self.multipliers)
         return (f"BifurcationPoint({self.kind}, {self.param}={self.param_value:.10g}, "
-                f"y=({self.y[0]:.6g}, {self.y[1]:.6g}), multipliers=[{mu}], "
+                f"y=({', '.join(f'{v:.6g}' for v in self.y)}), multipliers=[{mu}], "
                 f"periods={self.periods}, located={self.located})")
 
 
@@ -133,20 +144,22 @@ class Branch:
 
     - `param`: the continuation parameter (a field name of the model).
     - `params`: its values, `(n,)`.
-    - `states`: orbit states on the section $t \\equiv 0 \\pmod{pT}$, `(n, 2)`.
-    - `segment_states`: shooting states, `(n, m, 2)`.
-    - `multipliers`: Floquet multipliers, `(n, 2)` complex, decreasing modulus.
+    - `states`: orbit states on the section $t \\equiv 0 \\pmod{pT}$, `(n, n_state)`.
+    - `segment_states`: shooting states, `(n, m, n_state)`.
+    - `multipliers`: Floquet multipliers, `(n, n_state)` complex, decreasing modulus.
     - `stable`: `(n,)`, all $|\\mu| < 1$.
     - `arclength`: cumulative pseudo-arclength, `(n,)`.
-    - `tangents`: unit tangents in $z = (Y, \\lambda)$, `(n, 2m + 1)`.
+    - `tangents`: unit tangents in $z = (Y, \\lambda)$, `(n, n_state m + 1)`.
     - `fold_test`, `pd_test`: $\\det(M - I)$ and $\\det(M + I)$, `(n,)`.
     - `residuals`, `newton_iters`: the corrector's final residual and its root finder's step
       count (optimistix's `num_steps`).
-    - `grazing_tests`: `(n, 2)`, the minimum over each orbit's period of the two switching
-      functions (tooth separation $h_s$, back-flank contact $h_b$): the orbit's clearance from
-      each contact boundary, negative where it crosses it; a sign change is a grazing.
+    - `grazing_tests`: `(n, n_switching)`, the minimum over each orbit's period of each of the
+      model's switching functions, in the order of `model.switching_names` (for the one-mesh
+      gear models tooth separation $h_s$, back-flank contact $h_b$): the orbit's clearance
+      from each contact boundary, negative where it crosses it; a sign change is a grazing.
       None when `locate=False`.
-    - `grazing_times`: `(n, 2)`, the times on the orbit where those minima are attained.
+    - `grazing_times`: `(n, n_switching)`, the times on the orbit where those minima are
+      attained.
     - `bifurcations`: list of `BifurcationPoint`, in the order met along the branch.
     - `model`: the model (other parameters) of the branch; `periods`, `segments`, `bounds`.
     - `termination`: why the continuation stopped (`"bounds"`, `"max_steps"`, `"min_step"`,
@@ -204,8 +217,8 @@ class _Correction(eqx.Module):
     z: Float[Array, " n1"]
     jac_y: Float[Array, "n n"]
     jac_p: Float[Array, " n"]
-    monodromy: Float[Array, "2 2"]
-    blocks: Float[Array, "m 2 2"]
+    monodromy: Float[Array, "n_state n_state"]
+    blocks: Float[Array, "m n_state n_state"]
     residual: Float[Array, ""]
     n_iter: Array
     converged: Array
@@ -224,13 +237,13 @@ def _correct(model, options, z_pred, normal, tol, max_dz, param: str, periods: i
     one at the returned point (`root_solve` reads it from the final state of a Gauss-Newton
     family solver, or evaluates it once more there).
     """
-    n = 2 * m
+    n = model.n_state * m
     if root_finder is None:
         root_finder = default_root_finder(tol, n + 1)
 
     def jac(z, args):
         mod, opts, zp, nrm = args
-        lin = failed_to_inf(linearise(mod, opts, z[:n].reshape(m, 2), periods, param, z[n],
+        lin = failed_to_inf(linearise(mod, opts, z[:n].reshape(m, -1), periods, param, z[n],
                                        with_param=True))
         value = jnp.concatenate([lin.residual, jnp.dot(nrm, z - zp)[None]])
         J = jnp.concatenate(
@@ -309,7 +322,10 @@ class _Continuer:
         self.tol = jnp.asarray(newton_tol, self.dtype)
         self.max_iter = int(max_corrector_iter)
         self.root_finder = root_finder
-        n = 2 * m
+        self.n_state = model.n_state
+        self.n = n = self.n_state * m
+        self.names = switching_names(model)
+        self.kinds = grazing_kinds(model)
         self.w2 = np.concatenate([np.full(n, 1.0 / m), [param_weight ** 2]])
 
     def correct(self, z_pred, normal, max_dz):
@@ -326,15 +342,19 @@ class _Continuer:
     def model_at(self, lam):
         return with_parameter(self.model, self.param, jnp.asarray(lam, self.dtype))
 
+    def states(self, z):
+        """The shooting states `(m, n_state)` in the unknowns `z`."""
+        return z[:self.n].reshape(self.m, self.n_state)
+
     def grazing(self, p):
         """`(minima, times)`: the minimum over the orbit of point `p` of each switching function
-        (separation, back flank) and where it is attained (`_grazing.orbit_minimum`), cached."""
+        (in the order of `model.switching_names`) and where it is attained
+        (`_grazing.orbit_minimum`), cached."""
         if getattr(p, "graze", None) is None:
-            n = 2 * self.m
-            mod = self.model_at(p.z[n])
-            Y = jnp.asarray(p.z[:n].reshape(self.m, 2), self.dtype)
+            mod = self.model_at(p.z[self.n])
+            Y = jnp.asarray(self.states(p.z), self.dtype)
             out = [orbit_minimum(mod, self.options, Y, self.periods, w)
-                   for w in (SEPARATION, BACK_FLANK)]
+                   for w in range(len(self.names))]
             p.graze = (np.array([float(o.value) for o in out]),
                        np.array([float(o.time) for o in out]))
         return p.graze
@@ -397,10 +417,10 @@ def _locate(ct: _Continuer, kind, test, p0: _Point, p1: _Point, max_iter=60, xto
     j = int(np.argmin(np.abs(evals - target)))
     v = np.real(evecs[:, j])
     v = v / np.linalg.norm(v)
-    n = 2 * ct.m
+    n = ct.n
     return BifurcationPoint(
         kind=kind, param=ct.param, param_value=float(pt.z[n]),
-        y=pt.z[:2].copy(), segment_states=pt.z[:n].reshape(ct.m, 2).copy(),
+        y=pt.z[:ct.n_state].copy(), segment_states=ct.states(pt.z).copy(),
         multipliers=pt.mu, test_value=float(fval if kind != FOLD else pt.fold), index=-1,
         eigenvector=v, tangent=pt.tangent, periods=ct.periods, located=located, iterations=it,
         arclength=float(pt.s),
@@ -412,8 +432,8 @@ def _locate_grazing(ct: _Continuer, which: int, p0: _Point, p1: _Point):
     $[R(Y, \\lambda); h; \\dot h] = 0$ in $(Y, s^*, \\lambda)$ (`_grazing.locate_grazing`) from
     the linear interpolation of the grazing test; if that fails, Illinois false position on
     the test along the branch (`_locate`)."""
-    kind = _GRAZING_KINDS[which]
-    n = 2 * ct.m
+    kind = ct.kinds[which]
+    n = ct.n
     (g0, t0), (g1, t1) = ct.grazing(p0), ct.grazing(p1)
     a, b = float(g0[which]), float(g1[which])
     frac = a / (a - b) if a != b else 0.5
@@ -447,9 +467,9 @@ def _locate_grazing(ct: _Continuer, which: int, p0: _Point, p1: _Point):
         located, iterations = bp.located, bp.iterations
     g, t = ct.grazing(pt)
     return BifurcationPoint(
-        kind=kind, param=ct.param, param_value=float(pt.z[n]), y=pt.z[:2].copy(),
-        segment_states=pt.z[:n].reshape(ct.m, 2).copy(), multipliers=pt.mu,
-        test_value=float(g[which]), index=-1, eigenvector=np.full(2, np.nan),
+        kind=kind, param=ct.param, param_value=float(pt.z[n]), y=pt.z[:ct.n_state].copy(),
+        segment_states=ct.states(pt.z).copy(), multipliers=pt.mu,
+        test_value=float(g[which]), index=-1, eigenvector=np.full(ct.n_state, np.nan),
         tangent=pt.tangent, periods=ct.periods, located=located, iterations=iterations,
         arclength=float(pt.s), time=float(t[which]))
 
@@ -469,7 +489,7 @@ def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max
     """The predictor-corrector loop from an accepted first point with its tangent."""
     from ._progress import progress_bar as tqdm
 
-    n = 2 * ct.m
+    n = ct.n
     lo, hi = bounds
     points = [p_start]
     bar = tqdm(total=max_steps, initial=1, desc="continuation", unit="point",
@@ -518,7 +538,7 @@ def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max
                 bp, _ = _locate(ct, PERIOD_DOUBLING, _pd_test, p, q)
                 found.append(dataclasses.replace(bp, index=len(points) - 1))
             (gp, _), (gq, _) = ct.grazing(p), ct.grazing(q)
-            for which in (SEPARATION, BACK_FLANK):
+            for which in range(len(ct.names)):
                 if (gp[which] > 0) != (gq[which] > 0):
                     bp = _locate_grazing(ct, which, p, q)
                     found.append(dataclasses.replace(bp, index=len(points) - 1))
@@ -544,15 +564,15 @@ def _run(ct: _Continuer, p_start: _Point, bounds, step, max_steps, min_step, max
 
 
 def _to_branch(ct, points, bifs, bounds, termination, options, entry="continuation"):
-    n = 2 * ct.m
+    n = ct.n
     locate = options.get("locate", True)
     Z = np.stack([p.z for p in points])
     mu = np.stack([p.mu for p in points])
     return Branch(
         param=ct.param,
         params=Z[:, n].copy(),
-        states=Z[:, :2].copy(),
-        segment_states=Z[:, :n].reshape(-1, ct.m, 2),
+        states=Z[:, :ct.n_state].copy(),
+        segment_states=Z[:, :n].reshape(-1, ct.m, ct.n_state),
         multipliers=mu,
         stable=np.all(np.abs(mu) < 1, axis=1),
         arclength=np.array([p.s for p in points]),
@@ -573,7 +593,7 @@ def _to_branch(ct, points, bifs, bounds, termination, options, entry="continuati
         provenance=provenance(
             ct.model, options["integration"], entry=entry, param=ct.param, periods=ct.periods,
             segments=ct.m, bounds=bounds, termination=termination,
-            continuation={k: (solver_name(v, options["newton_tol"], 2 * ct.m + 1)
+            continuation={k: (solver_name(v, options["newton_tol"], ct.n + 1)
                               if k == "root_finder" else v)
                           for k, v in options.items() if k != "integration"}),
     )
@@ -647,7 +667,7 @@ def continuation(model: AbstractPiecewiseModel, param: str, orbit: PeriodicOrbit
       tangent turns by more than ~25 degrees in one step.
     - `direction`: `+1` to start towards increasing `param`, `-1` towards decreasing.
     - `param_weight`: weight $w_\lambda$ of the parameter in the arclength metric (the state
-      part has weight $1/m$ per component).
+      part has weight $1/m$ per component, for every one of the model's `n_state` states).
     - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
       rtol = atol = 1e-9), as in `gearjax.flow`.
     - `rtol`, `atol`, `solver`, `max_solver_steps` (the flow's `max_steps`; `max_steps` here
@@ -662,7 +682,9 @@ def continuation(model: AbstractPiecewiseModel, param: str, orbit: PeriodicOrbit
       least-squares solver or minimiser, as in `find_periodic_orbit`); None:
       `gearjax.DampedNewton` built from `newton_tol`. Recorded in `Branch.options` (the
       object; its `repr` in the provenance) and reused by `switch_branch`.
-    - `locate`: locate bifurcations by root solves (else only the branch is computed).
+    - `locate`: locate bifurcations by root solves (else only the branch is computed): folds,
+      branch points, period doublings, and a grazing of each of the model's switching
+      functions (kinds `f"grazing_{name}"`, `name` in `model.switching_names`).
     - `progress`: show a tqdm progress bar (on stderr) of the branch points found out of
       `max_steps`, with the current parameter value, as `gearjax.sweep` does (default True).
 
@@ -696,9 +718,13 @@ def continuation(model: AbstractPiecewiseModel, param: str, orbit: PeriodicOrbit
                   param_weight=param_weight, newton_tol=newton_tol,
                   max_corrector_iter=max_corrector_iter, root_finder=root_finder, locate=locate,
                   integration=integration)
+    if np.shape(orbit.segment_states) != (m, model.n_state):
+        raise ValueError(f"orbit has segment states of shape {np.shape(orbit.segment_states)}; "
+                         f"allowed: (segments, n_state) = ({m}, {model.n_state}), an orbit of "
+                         f"this model ({type(model).__name__})")
     ct = _Continuer(model, param, periods, m, integration, newton_tol, max_corrector_iter,
                     param_weight, root_finder)
-    n = 2 * m
+    n = ct.n
     z0 = np.concatenate([np.asarray(orbit.segment_states, float).reshape(-1), [lam0]])
     e = np.zeros(n + 1)
     e[n] = 1.0
@@ -804,7 +830,6 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
     ct = _Continuer(branch.model, branch.param, periods, m, opts["integration"],
                     opts["newton_tol"],
                     opts["max_corrector_iter"], opts["param_weight"], opts["root_finder"])
-    n = 2 * m
     lam = bp.param_value
     bounds = _check_bounds(bounds, lam, branch.param, checked_model(branch.model))
     # Segment transition matrices at the bifurcation, for the period-p system.
@@ -812,13 +837,13 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
                      opts["newton_tol"], opts["max_corrector_iter"], opts["param_weight"],
                      opts["root_finder"])
     z1 = np.concatenate([bp.segment_states.reshape(-1), [lam]])
-    e1 = np.zeros(2 * m1 + 1)
+    e1 = np.zeros(ct1.n + 1)
     e1[-1] = 1.0
     c1, ok = ct1.correct(z1, e1, 1.0)
     if not ok:
         raise ConvergenceError("switch_branch: could not re-correct the period-doubling point")
     W = _doubled_direction(bp, np.asarray(c1.blocks), m1) * direction
-    Ybase = np.tile(np.asarray(c1.z)[: 2 * m1].reshape(m1, 2), (2, 1))
+    Ybase = np.tile(ct1.states(np.asarray(c1.z)), (2, 1))
     scale = 1 + float(np.max(np.abs(Ybase)))
     if eps is None:
         eps = 1e-2 * scale
@@ -834,7 +859,7 @@ def switch_branch(branch: Branch, bifurcation, *, eps: float | None = None, boun
         raise ConvergenceError(
             f"switch_branch: Newton for the period-{periods} orbit near {branch.param} = "
             f"{lam:.8g} did not converge (eps = {eps:g}); try another eps")
-    Y2 = np.asarray(corr.z)[:n].reshape(m, 2)
+    Y2 = ct.states(np.asarray(corr.z))
     gap = float(np.max(np.abs(Y2[:m1] - Y2[m1:])))
     if gap < 0.1 * eps:
         raise ConvergenceError(

@@ -16,9 +16,12 @@ is continued by pseudo-arclength on an *extended system* $F(u) = 0$, $u = (Y, [s
   border vectors $b, c$ are the left and right singular vectors of $A$'s smallest singular value
   at the last accepted point (updated along the curve). $F$'s Jacobian needs the derivatives of
   the monodromy matrix: forward-mode AD over forward-mode AD through the exact flow.
-- **grazing** (`"grazing_separation"`, `"grazing_back_flank"`): the phase $s^* = t^*/(pT)$ of the
-  touching point is an unknown and $F = [R;\ h(t^*, y(t^*));\ \dot h(t^*)]$
-  (`gearjax/_grazing.py`); first derivatives only.
+- **grazing** of any of the model's switching functions (kind `f"grazing_{name}"`, `name` in
+  `model.switching_names`: `"grazing_separation"`, `"grazing_back_flank"` for the one-mesh gear
+  models): the phase $s^* = t^*/(pT)$ of the touching point is an unknown and
+  $F = [R;\ h(t^*, y(t^*));\ \dot h(t^*)]$ (`gearjax/_grazing.py`); first derivatives only.
+
+The state has `model.n_state` components ($Y$ has $n m$ entries).
 
 The corrector is Newton's method through optimistix (`optimistix.root_find`, on $F$ plus the
 pseudo-arclength condition), the tangent the bordered null vector of $\partial F/\partial u$,
@@ -36,7 +39,8 @@ Illinois false position in the arclength with every trial point corrected onto t
   curve, $\det(M - I)$ on a period-doubling curve.
 - *crossings* with a grazing curve (on a fold or period-doubling curve, the minimum of a
   switching function over the orbit changes sign), and on a grazing curve with a fold or
-  period-doubling curve ($\det(M \mp I)$ changes sign) or with the other grazing.
+  period-doubling curve ($\det(M \mp I)$ changes sign) or with the grazing of another switching
+  function.
 
 A curve stops on reaching either parameter's bounds, landing exactly on the bound.
 """
@@ -50,11 +54,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._grazing import (
-    BACK_FLANK,
-    SEPARATION,
+    GRAZING_PREFIX,
+    grazing_kinds,
     grazing_system,
+    grazing_which,
     orbit_minimum,
     replace_fields,
+    switching_names,
 )
 from ._models._base import AbstractPiecewiseModel, checked_model
 from ._newton import check_root_finder
@@ -69,7 +75,21 @@ FOLD = "fold"
 PERIOD_DOUBLING = "period_doubling"
 GRAZING_SEPARATION = "grazing_separation"
 GRAZING_BACK_FLANK = "grazing_back_flank"
+# The kinds of curve of the one-mesh gear models; a model's own are `curve_kinds(model)`.
 CURVE_KINDS = (FOLD, PERIOD_DOUBLING, GRAZING_SEPARATION, GRAZING_BACK_FLANK)
+
+
+def curve_kinds(model) -> tuple[str, ...]:
+    """The kinds of bifurcation curve of `model`: fold, period doubling, and a grazing kind
+    `f"grazing_{name}"` for each of its switching functions."""
+    return (FOLD, PERIOD_DOUBLING, *grazing_kinds(model))
+
+
+def is_curve_kind(kind) -> bool:
+    """Whether `kind` names a kind of curve of some model (fold, period doubling, a grazing)."""
+    return isinstance(kind, str) and (kind in (FOLD, PERIOD_DOUBLING)
+                                      or (kind.startswith(GRAZING_PREFIX)
+                                          and len(kind) > len(GRAZING_PREFIX)))
 
 CUSP = "cusp"
 FOLD_FLIP = "fold_flip"
@@ -86,7 +106,8 @@ class SpecialPoint:
       plane), `"fold_flip"` (a multiplier at +1 and another at -1) or `"crossing"` (the curve
       crosses a curve of another kind, named by `crossed`).
     - `crossed`: for a crossing, the kind of the other curve (`"fold"`, `"period_doubling"`,
-      `"grazing_separation"`, `"grazing_back_flank"`); else None.
+      or a grazing kind of the model, e.g. `"grazing_separation"`, `"grazing_back_flank"`);
+      else None.
     - `values`: `{param: value}` of both parameters there.
     - `y`, `segment_states`, `multipliers`: the orbit there.
     - `test_value`: the test function at the located point (near zero).
@@ -113,13 +134,14 @@ class BifurcationCurve:
 
     **Fields:**
 
-    - `kind`: `"fold"`, `"period_doubling"`, `"grazing_separation"` or `"grazing_back_flank"`.
+    - `kind`: `"fold"`, `"period_doubling"`, or a grazing kind `f"grazing_{name}"` of the
+      model (`"grazing_separation"`, `"grazing_back_flank"` for the one-mesh gear models).
     - `params`: the two field names, `(first, second)`: `first` is the branch's parameter,
       `second` the one added.
     - `values`: `{name: (n,) array}` of both parameters along the curve.
-    - `states`: the orbit's state on the section $t \\equiv 0 \\pmod{pT}$, `(n, 2)`.
-    - `segment_states`: the shooting states, `(n, m, 2)`.
-    - `multipliers`: Floquet multipliers, `(n, 2)` complex, decreasing modulus.
+    - `states`: the orbit's state on the section $t \\equiv 0 \\pmod{pT}$, `(n, n_state)`.
+    - `segment_states`: the shooting states, `(n, m, n_state)`.
+    - `multipliers`: Floquet multipliers, `(n, n_state)` complex, decreasing modulus.
     - `stable`: `(n,)`, the orbit's stability apart from the critical multiplier: all other
       $|\\mu| < 1$ (on a fold or period-doubling curve the multiplier at $\\pm 1$ is left out;
       on a grazing curve all count). Where it is False the bifurcation happens on an unstable
@@ -165,22 +187,26 @@ class BifurcationCurve:
 # ---------------------------------------------------------------------------------------------
 # The extended systems (pure JAX)
 
-_GRAZING_WHICH = {GRAZING_SEPARATION: SEPARATION, GRAZING_BACK_FLANK: BACK_FLANK}
 # Relative step of the central difference that differentiates the fold/period-doubling test
 # function (error ~ step^2 from truncation plus tol/step from the integration: 1e-5 balances
 # them at the default tolerance 1e-9, both ~1e-4 relative at worst).
 _FD_STEP = 1e-5
 
 
+def _is_grazing(kind):
+    return kind not in (FOLD, PERIOD_DOUBLING)
+
+
 def _n_extra(kind):
-    return 1 if kind in _GRAZING_WHICH else 0
+    return 1 if _is_grazing(kind) else 0
 
 
 def _test_matrix(jac_y, m, kind):
     """The shooting Jacobian (fold) or its antiperiodic variant (period doubling)."""
     if kind == PERIOD_DOUBLING:
         wrap = jnp.zeros((m, m), jac_y.dtype).at[m - 1, 0].set(2.0)
-        return jac_y + jnp.kron(wrap, jnp.eye(2, dtype=jac_y.dtype))
+        n_state = jac_y.shape[0] // m
+        return jac_y + jnp.kron(wrap, jnp.eye(n_state, dtype=jac_y.dtype))
     return jac_y
 
 
@@ -196,13 +222,14 @@ def _bordered(A, b, c):
 
 def _system(model, options, u, border, kind: str, names: tuple, periods: int, m: int):
     """$F(u)$ of the curve's extended system and the worst flow status."""
-    n = 2 * m
-    if kind in _GRAZING_WHICH:
+    n = model.n_state * m
+    if _is_grazing(kind):
         w = u
-        return grazing_system(model, options, w, names, periods, m, _GRAZING_WHICH[kind])
+        return grazing_system(model, options, w, names, periods, m, grazing_which(model, kind))
+
     def raw(uu):
         mod = replace_fields(model, names, uu[n:])
-        lin = linearise(mod, options, uu[:n].reshape(m, 2), periods)
+        lin = linearise(mod, options, uu[:n].reshape(m, -1), periods)
         sigma, _ = _bordered(_test_matrix(lin.jac_y, m, kind), border[0], border[1])
         return lin.residual, sigma, lin.status
 
@@ -247,7 +274,7 @@ def _correct(model, options, u_pred, normal, border, tol, max_du, kind: str, nam
     from ._newton import root_solve
     from ._shooting import default_root_finder
 
-    n = 2 * m
+    n = model.n_state * m
     if root_finder is None:
         root_finder = default_root_finder(tol, u_pred.shape[0])
 
@@ -263,8 +290,8 @@ def _correct(model, options, u_pred, normal, border, tol, max_du, kind: str, nam
     sol = root_solve(G, u_pred, root_finder, max_steps=max_iter, accept=accept, has_aux=True)
     u = sol.value
     mod = replace_fields(model, names, u[n + _n_extra(kind):])
-    lin = linearise(mod, options, u[:n].reshape(m, 2), periods)
-    A = _test_matrix(lin.jac_y, m, kind) if kind not in _GRAZING_WHICH else lin.jac_y
+    lin = linearise(mod, options, u[:n].reshape(m, -1), periods)
+    A = _test_matrix(lin.jac_y, m, kind) if not _is_grazing(kind) else lin.jac_y
     status = jnp.maximum(sol.aux, lin.status)
     ok = (sol.converged & (status == Status.SUCCESS) & jnp.all(jnp.isfinite(u))
           & (jnp.linalg.norm(u - u_pred) <= max_du))
@@ -311,7 +338,9 @@ class _Tracer:
         self.tol = jnp.asarray(tol, self.dtype)
         self.max_iter = int(max_iter)
         self.solver = solver
-        n = 2 * m
+        self.n_state = model.n_state
+        self.n_switching = len(switching_names(model))
+        n = self.n_state * m
         self.k = _n_extra(kind)
         self.n = n
         self.w2 = np.concatenate([np.full(n, 1.0 / m), np.ones(self.k),
@@ -321,9 +350,13 @@ class _Tracer:
     def lam(self, u):
         return u[self.n + self.k:]
 
+    def states(self, u):
+        """The shooting states `(m, n_state)` in the unknowns `u`."""
+        return u[:self.n].reshape(self.m, self.n_state)
+
     def set_border(self, A):
         """Border vectors from the smallest singular value of `A` (fold, period doubling)."""
-        if self.kind in _GRAZING_WHICH:
+        if _is_grazing(self.kind):
             return
         U, _, Vt = np.linalg.svd(A)
         self.border = (U[:, -1].copy(), Vt[-1].copy())
@@ -351,9 +384,9 @@ class _Tracer:
         if p.graze is None:
             mod = replace_fields(self.model, self.names,
                                  jnp.asarray(self.lam(p.u), self.dtype))
-            Y = jnp.asarray(p.u[:self.n].reshape(self.m, 2), self.dtype)
+            Y = jnp.asarray(self.states(p.u), self.dtype)
             out = [orbit_minimum(mod, self.options, Y, self.periods, w)
-                   for w in (SEPARATION, BACK_FLANK)]
+                   for w in range(self.n_switching)]
             p.graze = np.array([float(o.value) for o in out])
         return p.graze
 
@@ -382,7 +415,7 @@ def _tests(tr: _Tracer):
         out += [(FOLD_FLIP, None, fold)]
     else:
         out += [(CROSSING, FOLD, fold), (CROSSING, PERIOD_DOUBLING, pd)]
-    for which, name in ((SEPARATION, GRAZING_SEPARATION), (BACK_FLANK, GRAZING_BACK_FLANK)):
+    for which, name in enumerate(grazing_kinds(tr.model)):
         if name != kind:
             out.append((CROSSING, name, graze(which)))
     return out
@@ -431,7 +464,7 @@ def _special(tr, kind, crossed, test, p0, p1, index):
     lam = tr.lam(pt.u)
     return SpecialPoint(kind=kind, crossed=crossed,
                         values={nm: float(v) for nm, v in zip(tr.names, lam)},
-                        y=pt.u[:2].copy(), segment_states=pt.u[:tr.n].reshape(tr.m, 2).copy(),
+                        y=pt.u[:tr.n_state].copy(), segment_states=tr.states(pt.u).copy(),
                         multipliers=pt.mu, test_value=float(val), index=index,
                         arclength=float(pt.s), located=located)
 
@@ -523,9 +556,9 @@ def _stable(mu, kind):
 
 @eqx.filter_jit
 def _test_matrix_at(model, options, u, kind: str, names: tuple, periods: int, m: int):
-    n = 2 * m
+    n = model.n_state * m
     mod = replace_fields(model, names, u[n + _n_extra(kind):])
-    lin = linearise(mod, options, u[:n].reshape(m, 2), periods)
+    lin = linearise(mod, options, u[:n].reshape(m, -1), periods)
     return _test_matrix(lin.jac_y, m, kind), lin.status
 
 
@@ -575,7 +608,9 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
 
     - `branch`: a `Branch` from `continuation` or `switch_branch`.
     - `point`: an index into `branch.bifurcations`, or a `BifurcationPoint` of kind `"fold"`,
-      `"period_doubling"`, `"grazing_separation"` or `"grazing_back_flank"`.
+      `"period_doubling"`, or a grazing kind `f"grazing_{name}"` of the model (`name` in
+      `model.switching_names`; `"grazing_separation"`, `"grazing_back_flank"` for the one-mesh
+      gear models).
     - `param`: the second parameter, a numeric scalar field of the model other than
       `branch.param`; its starting value is the branch model's.
     - `bounds`: `(low, high)` for `param`; the curve stops on reaching it (landing exactly on
@@ -602,10 +637,11 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
         raise ValueError(f"branch must be a Branch (from continuation), got "
                          f"{type(branch).__name__}")
     bp = branch.bifurcations[point] if isinstance(point, (int, np.integer)) else point
-    if not isinstance(bp, BifurcationPoint) or bp.kind not in CURVE_KINDS:
+    kinds = curve_kinds(branch.model)
+    if not isinstance(bp, BifurcationPoint) or bp.kind not in kinds:
         raise ValueError(f"point = {getattr(bp, 'kind', bp)!r} cannot be continued; allowed: a "
                          f"BifurcationPoint (or its index in branch.bifurcations) of kind "
-                         f"{', '.join(map(repr, CURVE_KINDS))}")
+                         f"{', '.join(map(repr, kinds))}")
     model = checked_model(branch.model)
     _check_param(model, param)
     if param == branch.param:
@@ -639,7 +675,7 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
     tr = _Tracer(model, kind, names, periods, m, integration, tol, max_corrector_iter,
                  weights, root_finder)
     extra = []
-    if kind in _GRAZING_WHICH:
+    if _is_grazing(kind):
         nu = bp.param_value if branch.param == "nu" else float(model.nu)
         extra = [bp.time / (periods * 2 * np.pi / nu)]
     u0 = np.concatenate([np.asarray(bp.segment_states, float).reshape(-1), extra,
@@ -679,8 +715,8 @@ def bifurcation_curve(branch, point, param: str, *, bounds, step: float = 0.01,
                     root_finder=repr(root_finder) if root_finder is not None else None,
                     locate=locate)
     return BifurcationCurve(
-        kind=kind, params=names, values=values, states=U[:, :2].copy(),
-        segment_states=U[:, :n].reshape(-1, m, 2), multipliers=mu,
+        kind=kind, params=names, values=values, states=U[:, :tr.n_state].copy(),
+        segment_states=U[:, :n].reshape(-1, m, tr.n_state), multipliers=mu,
         stable=_stable(mu, kind), grazing_times=grazing_times,
         arclength=np.array([p.s for p in points]), special_points=specials,
         termination=termination, model=model, periods=periods, segments=m,

@@ -6,7 +6,10 @@ $\theta$ (some of its array fields), `fit` minimises
 $$L(\theta, s) = \tfrac12 \sum_j r_j^2 + \tfrac12 \sum_k \|w\,c_k\|^2,\qquad
 r_j = \frac{h(t_j, y(t_j; \theta, s)) - e_j}{\sigma_j},$$
 
-where $h$ is the observation (the model's $x$ by default) and $y$ the model's state.
+where $h$ is the observation and $y$ the model's state (of `model.n_state` components). The
+observation is component 0 of the state by default (the transmission error $x$ of the gear
+models); `observation=i` compares component `i` instead, and a callable $h(\text{model}, t, y)$
+any scalar function of the state (e.g. a combination of coordinates).
 
 **Multiple shooting.** The record is cut into $K$ segments at sample indices
 $0 = b_0 < b_1 < \dots < b_K = n - 1$. Segment $k$ starts at $t_{b_k}$ from its own fitted
@@ -24,8 +27,8 @@ unbounded ones (B, B0, θ) are $\theta = u$.
 
 **Standard errors.** At the optimum, with $J_u = \partial r/\partial u$ the Jacobian of the
 whole residual vector (data and continuity) in all unknowns, $\hat s^2 = \mathrm{RSS}/(n - p)$
-($\mathrm{RSS}$ the data part, $p$ the number of physical parameters plus 2 when the initial
-state is fitted: the other segment states are pinned by continuity),
+($\mathrm{RSS}$ the data part, $p$ the number of physical parameters plus `n_state` when the
+initial state is fitted: the other segment states are pinned by continuity),
 $\mathrm{cov}_u = \hat s^2 (J_u^\top J_u)^{-1}$ and, by the chain rule
 $\partial r/\partial\theta = J_u\,D^{-1}$ with $D = \mathrm{diag}(d\theta/du)$,
 
@@ -99,7 +102,7 @@ class SyntheticTransmissionError(TransmissionErrorData):
     **Arguments:** those of `TransmissionErrorData`, and
 
     - `clean`: the noise-free observation at `t`.
-    - `states`: the model states `(x, v)` at `t`, shape `(n, 2)`.
+    - `states`: the model states at `t`, shape `(n, n_state)`.
     - `noise_std`: the standard deviation of the added Gaussian noise.
     """
 
@@ -108,18 +111,45 @@ class SyntheticTransmissionError(TransmissionErrorData):
     noise_std: float
 
 
+_NAMED_COMPONENTS = {"x": 0, "v": 1}
+
+
 def _observe(observation, model, t, y):
-    if observation == "x":
-        return y[..., 0]
-    if observation == "v":
-        return y[..., 1]
+    if isinstance(observation, str):
+        return y[..., _NAMED_COMPONENTS[observation]]
+    if isinstance(observation, int):
+        return y[..., observation]
     return observation(model, t, y)
 
 
-def _check_observation(observation):
-    if not (observation in ("x", "v") or callable(observation)):
-        raise ValueError(f"observation = {observation!r} is not allowed; allowed: 'x', 'v', or "
-                         "a callable observation(model, t, y) -> te")
+def _check_observation(observation, model):
+    """Refuse an observation that is not `"x"`, `"v"`, a state index of `model`, or a callable;
+    returns it (a numpy integer as a Python int)."""
+    n = model.n_state
+    if isinstance(observation, (int, np.integer)) and not isinstance(observation, bool):
+        if not 0 <= int(observation) < n:
+            raise ValueError(f"observation = {observation!r} is out of range; allowed: a state "
+                             f"component 0..{n - 1} (the model's n_state = {n}), 'x', 'v', or "
+                             "a callable observation(model, t, y) -> te")
+        return int(observation)
+    if isinstance(observation, str) and observation in _NAMED_COMPONENTS:
+        if _NAMED_COMPONENTS[observation] >= n:
+            raise ValueError(f"observation = {observation!r} is component "
+                             f"{_NAMED_COMPONENTS[observation]}, out of range for a model with "
+                             f"n_state = {n}; allowed: a state component 0..{n - 1}")
+        return observation
+    if callable(observation) and not isinstance(observation, str):
+        return observation
+    raise ValueError(f"observation = {observation!r} is not allowed; allowed: 'x' (component "
+                     f"0), 'v' (component 1), a state component 0..{n - 1} (the model's "
+                     "n_state), or a callable observation(model, t, y) -> te")
+
+
+def _observed_component(observation):
+    """The state component an observation compares (None for a callable)."""
+    if isinstance(observation, str):
+        return _NAMED_COMPONENTS[observation]
+    return observation if isinstance(observation, int) else None
 
 
 def synthetic_transmission_error(model: AbstractPiecewiseModel, y0, t1, *, n_samples=None,
@@ -141,8 +171,10 @@ def synthetic_transmission_error(model: AbstractPiecewiseModel, y0, t1, *, n_sam
     - `noise`: noise standard deviation as a fraction of the clean signal's range (>= 0).
     - `key`: a `jax.random` key (default `jax.random.key(0)`).
     - `t0`: the start of the record.
-    - `observation`: `"x"` (the model's $x$, default), `"v"`, or `h(model, t, y)` vectorised
-      over samples.
+    - `observation`: what is recorded: `"x"` (component 0 of the state, the gear models'
+      transmission error; default), `"v"` (component 1, their $\dot x$), an integer `i`
+      (component `i`, $0 \le i <$ `model.n_state`), or `h(model, t, y)` vectorised over
+      samples (`y` of shape `(..., n_state)`), e.g. a combination of coordinates.
     - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
       rtol = atol = 1e-9, the fit's default too: to check a fit against data from another
       integrator, pass e.g. `solver=diffrax.Dopri8(), rtol=1e-11, atol=1e-11`).
@@ -154,7 +186,7 @@ def synthetic_transmission_error(model: AbstractPiecewiseModel, y0, t1, *, n_sam
     """
     model = checked_model(model)
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol)
-    _check_observation(observation)
+    observation = _check_observation(observation, model)
     if (n_samples is None) == (sample_rate is None):
         raise ValueError("give exactly one of n_samples and sample_rate")
     if not (isinstance(noise, (int, float)) and math.isfinite(noise) and noise >= 0):
@@ -236,11 +268,11 @@ class _Problem(eqx.Module):
     seg_ts: Float[Array, "segments samples"]
     seg_te: Float[Array, "segments samples"]
     seg_w: Float[Array, "segments samples"]  # 1/sigma on observed samples, 0 on padding
-    y0_fixed: Float[Array, " 2"] | None
+    y0_fixed: Float[Array, " n_state"] | None
     continuity_weight: Float[Array, ""]
     names: tuple[str, ...] = eqx.field(static=True)
     kinds: tuple[tuple[str, float | None, float | None], ...] = eqx.field(static=True)
-    observation: str | Callable = eqx.field(static=True)
+    observation: str | int | Callable = eqx.field(static=True)
 
     @property
     def n_phys(self):
@@ -249,7 +281,7 @@ class _Problem(eqx.Module):
     def unpack(self, u):
         p = self.n_phys
         theta = [_to_physical(k, lo, hi, u[i]) for i, (k, lo, hi) in enumerate(self.kinds)]
-        states = u[p:].reshape(-1, 2)
+        states = u[p:].reshape(-1, self.model.n_state)
         if self.y0_fixed is not None:
             states = jnp.concatenate([self.y0_fixed[None], states], axis=0)
         model = eqx.tree_at(lambda m: [getattr(m, n) for n in self.names], self.model,
@@ -279,7 +311,7 @@ class _Problem(eqx.Module):
 
 
 class _Trajectories(eqx.Module):
-    ys: Float[Array, "segments samples 2"]
+    ys: Float[Array, "segments samples n_state"]
     status: Array
 
 
@@ -450,7 +482,8 @@ class FitResult(eqx.Module):
     - `covariance`: their covariance matrix, in the order of `names`.
     - `names`: the fitted parameter names.
     - `y0`: the state at the first sample time (fitted or as given).
-    - `segment_states`: the fitted state at the start of each shooting segment, `(K, 2)`.
+    - `segment_states`: the fitted state at the start of each shooting segment,
+      `(K, n_state)`.
     - `ts`, `te_fit`: the sample times and the model's TE there (segment by segment).
     - `residuals`: `te_fit - te` at the samples (unweighted).
     - `rss`, `dof`, `sigma2`: weighted residual sum of squares, degrees of freedom $n - p$,
@@ -659,9 +692,13 @@ def fit(model: AbstractPiecewiseModel, ts, te, params: Sequence[str] | Mapping[s
       dimensionless units (e.g. from `load_transmission_error`).
     - `params`: names of the fitted array fields (e.g. `("zeta", "eta", "B", "B0")`), or a
       mapping name → initial guess.
-    - `y0`: the state `(x, v)` at `ts[0]`, held fixed; `None` (default) fits it too.
-    - `y0_guess`: initial guess for the fitted initial state (default: from the data when
-      `observation="x"`, else required).
+    - `y0`: the state at `ts[0]`, shape `(model.n_state,)` (`(x, v)` for the one-mesh gear
+      models), held fixed; `None` (default) fits it too.
+    - `y0_guess`: initial guess for the fitted initial state, shape `(model.n_state,)`
+      (default for a two-state model observed in its component 0, `observation="x"` or `0`:
+      $(x, \dot x)$ from a local quadratic fit of the record; otherwise required, as the
+      record does not give the other states). The other segments' starting states are
+      guessed by integrating from it.
     - `segments`: multiple-shooting segments $K \ge 1$; their start states are fitted.
     - `continuity_weight`: the weight $w$ of the continuity defects (in units of `te` per unit
       of state, times `1/sigma` when `sigma` is given).
@@ -669,7 +706,11 @@ def fit(model: AbstractPiecewiseModel, ts, te, params: Sequence[str] | Mapping[s
     - `bounds`: `{name: (lower, upper)}` overriding the defaults (`zeta`, `nu`, `eta` > 0;
       `1 < contact_ratio < 2`; others unbounded); `None` for an open side. Bounds reaching
       outside a parameter's allowed range (`model.check()`) are refused.
-    - `observation`: `"x"` (default), `"v"`, or `h(model, t, y)` vectorised over samples.
+    - `observation`: what `te` is compared with: `"x"` (default: component 0 of the state,
+      the transmission error $x$ of the gear models), `"v"` (component 1), an integer `i`
+      (component `i` of the state, $0 \le i <$ `model.n_state`; a ValueError otherwise), or
+      `h(model, t, y)`, any scalar observable vectorised over samples (`y` of shape
+      `(..., n_state)`), e.g. a relative displacement of two coordinates.
     - `optimizer`: the optimiser object, run by `optx.least_squares`: an optimistix
       least-squares solver
       (`optx.LevenbergMarquardt(rtol, atol)`, `optx.GaussNewton`, `optx.Dogleg`,
@@ -745,37 +786,47 @@ def _build_problem(model, ts, te, params, *, y0=None, y0_guess=None, segments=1,
     """Check the inputs of `fit` and build its least-squares problem and starting point."""
     opts = merge_options(options, solver=solver, rtol=rtol, atol=atol,
                          max_segments=max_segments)
-    _check_observation(observation)
+    observation = _check_observation(observation, model)
+    n_state = model.n_state
     check_count("segments", segments)
     _check_positive("continuity_weight", continuity_weight)
     ts, te, w = _check_record(ts, te, sigma)
     names, kinds, u_phys = _parameter_guesses(model, params, bounds)
     n = ts.size
-    p_eff = len(names) + (2 if y0 is None else 0)
+    p_eff = len(names) + (n_state if y0 is None else 0)
     if n <= p_eff:
         raise ValueError(f"{n} samples for {p_eff} fitted unknowns; allowed: more samples than "
                          "unknowns")
     layout = _segment_layout(n, int(segments))
 
-    # Initial states of the segments.
-    if observation == "x":
+    def state(name, value):
+        arr = np.asarray(value, dtype=np.float64)
+        what = "(x, v) pair" if n_state == 2 else f"state of shape ({n_state},) (the model's " \
+            "n_state)"
+        if arr.shape != (n_state,) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} = {arr.tolist()} must be a finite {what}")
+        return arr
+
+    y0 = None if y0 is None else state("y0", y0)
+    y0_guess = None if y0_guess is None else state("y0_guess", y0_guess)
+    # Initial states of the segments: from the data where the record gives the whole state (a
+    # two-state model observed in x), else by integrating from the given state.
+    if n_state == 2 and _observed_component(observation) == 0:
         guesses = np.stack([_state_from_data(ts, te, i) for i in layout[:-1]])
     else:
         if y0 is None and y0_guess is None:
-            raise ValueError("y0_guess is needed when y0 is fitted and observation is not 'x'")
+            raise ValueError(
+                "y0_guess is needed when y0 is fitted and the record does not give the whole "
+                f"state (observation = {observation!r} of a model with n_state = {n_state}); "
+                f"allowed: y0_guess or y0 of shape ({n_state},)")
         start_state = y0 if y0 is not None else y0_guess
         guesses = np.asarray(simulate(model, start_state, float(ts[-1]), ts=ts[layout[:-1]],
                                       t0=float(ts[0]), options=opts, throw=False).ys)
+        guesses = guesses.reshape(-1, n_state)
         guesses = np.where(np.isfinite(guesses), guesses, 0.0)
     if y0 is not None:
-        y0 = np.asarray(y0, dtype=np.float64)
-        if y0.shape != (2,) or not np.all(np.isfinite(y0)):
-            raise ValueError(f"y0 = {y0.tolist()} must be a finite (x, v) pair")
         guesses = guesses[1:]
     elif y0_guess is not None:
-        y0_guess = np.asarray(y0_guess, dtype=np.float64)
-        if y0_guess.shape != (2,) or not np.all(np.isfinite(y0_guess)):
-            raise ValueError(f"y0_guess = {y0_guess.tolist()} must be a finite (x, v) pair")
         guesses[0] = y0_guess
 
     # Segment sample grids, padded by repeating the segment's last time (a zero-length flow).

@@ -1,8 +1,9 @@
 r"""Grazing of periodic orbits: where an orbit touches a contact boundary tangentially.
 
 A contact switch of the gear models happens where a *switching function* $h(t, y)$ changes
-sign (`AbstractPiecewiseModel.switching_functions`: $h_s = x$ for tooth separation, $h_b = x + \eta$
-for back-flank contact, for the single mesh). A periodic orbit grazes the boundary $h = 0$
+sign (`AbstractPiecewiseModel.switching_functions`, any number of them, named by
+`switching_names`: for the single mesh $h_s = x$ for tooth separation and $h_b = x + \eta$ for
+back-flank contact). A periodic orbit grazes the boundary $h = 0$
 where the minimum of $h$ over its period passes through zero: the orbit touches the boundary
 at one instant $t^*$ with zero normal speed,
 
@@ -35,10 +36,48 @@ import jax.numpy as jnp
 
 from ._integrate import _advance_to, _start
 
-__all__ = ["SEPARATION", "BACK_FLANK", "orbit_minimum", "grazing_residual", "grazing_state"]
+__all__ = ["grazing_kinds", "grazing_which", "orbit_minimum", "grazing_residual",
+           "grazing_state", "switching_names"]
 
-SEPARATION = 0  # index of h_s in `switching_functions`
-BACK_FLANK = 1  # index of h_b
+GRAZING_PREFIX = "grazing_"
+
+
+def switching_names(model) -> tuple[str, ...]:
+    """The model's `switching_names`, checked against its `switching_functions`.
+
+    Raises a ValueError when the names are not distinct non-empty strings, or when their number
+    differs from the number of switching functions the model returns (one name per function:
+    the grazing kinds `f"grazing_{name}"` of `gearjax.continuation` are made from them).
+    """
+    names = tuple(model.switching_names)
+    if not all(isinstance(n, str) and n for n in names) \
+            or len(set(names)) != len(names):
+        raise ValueError(f"{type(model).__name__}.switching_names = {names!r}; allowed: "
+                         "distinct non-empty strings, one per switching function (none for a "
+                         "model without contact switches)")
+    y = jax.ShapeDtypeStruct((model.n_state,), jnp.result_type(model.nu))
+    t = jax.ShapeDtypeStruct((), jnp.result_type(model.nu))
+    shape = jax.eval_shape(model.switching_functions, t, y).shape
+    if shape != (len(names),):
+        raise ValueError(f"{type(model).__name__}.switching_functions(t, y) has shape {shape} "
+                         f"for one state; allowed: ({len(names)},), one value per name of "
+                         f"switching_names = {names!r}")
+    return names
+
+
+def grazing_kinds(model) -> tuple[str, ...]:
+    """The grazing bifurcation kinds of `model`: `f"grazing_{name}"` per switching function
+    (`"grazing_separation"`, `"grazing_back_flank"` for the one-mesh gear models)."""
+    return tuple(GRAZING_PREFIX + n for n in switching_names(model))
+
+
+def grazing_which(model, kind: str) -> int | None:
+    """The index of the switching function of grazing kind `kind`; None for another kind."""
+    if not kind.startswith(GRAZING_PREFIX):
+        return None
+    name = kind[len(GRAZING_PREFIX):]
+    names = tuple(model.switching_names)
+    return names.index(name) if name in names else None
 
 
 def switching_rate(model, which: int, t, y):
@@ -89,7 +128,7 @@ def orbit_minimum(model, options, Y, periods: int, which: int, samples: int = 48
                   iterations: int = 30) -> OrbitMinimum:
     """Minimum over the orbit's period of switching function `which` (see module doc).
 
-    `Y`: the shooting states `(m, 2)` at $t_i = i\\,pT/m$; `options` sized for one segment.
+    `Y`: the shooting states `(m, n_state)` at $t_i = i\\,pT/m$; `options` sized for one segment.
     """
     ts, ys, st, span = _sample(model, options, Y, periods, samples)
     h = model.switching_functions(ts, ys)[:, which]
@@ -184,10 +223,10 @@ def shooting_residual(model, options, Y, periods: int):
 
 
 def grazing_system(model, options, w, names: tuple, periods: int, m: int, which: int):
-    """$[R(Y; \\lambda);\\ h;\\ \\dot h]$ of the unknowns `w = (Y (2m), s, *values of names)`;
-    returns `(residual (2m + 2,), status)`."""
-    n = 2 * m
-    Y = w[:n].reshape(m, 2)
+    """$[R(Y; \\lambda);\\ h;\\ \\dot h]$ of the unknowns `w = (Y (n m), s, *values of names)`,
+    `n` = `model.n_state`; returns `(residual (n m + 2,), status)`."""
+    n = model.n_state * m
+    Y = w[:n].reshape(m, model.n_state)
     mod = replace_fields(model, names, w[n + 1:])
     R, st1 = shooting_residual(mod, options, Y, periods)
     G, st2 = grazing_residual(mod, options, Y, periods, w[n], which)
@@ -218,7 +257,7 @@ def locate_grazing(model, options, w0, name: str, periods: int, m: int, which: i
         return grazing_system(model, options, w, (name,), periods, m, which)
 
     def accept(w, r):
-        return jnp.linalg.norm(r) <= tol * (1 + jnp.max(jnp.abs(w[:2 * m])))
+        return jnp.linalg.norm(r) <= tol * (1 + jnp.max(jnp.abs(w[:model.n_state * m])))
 
     sol = root_solve(fn, w0, root_finder, max_steps=max_iter, accept=accept, has_aux=True)
     status = sol.aux
