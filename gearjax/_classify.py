@@ -36,7 +36,15 @@ star-shaped about its centroid, $V$ is bounded by the curve's geometry (about 0 
 for a cloud filling an area it grows like $0.4\,n\,\bar r$. The points are called a closed curve
 when $V \le c\,\bar r$ ($c$ = `curve_factor`, default 4) and $\min_i r_i > 0.1\,\bar r$.
 Curves that fold back on themselves about their centroid fail the test (unresolved). An orbit
-of period above `max_period` also passes it: pass exponents to tell the two apart.
+of period above `max_period` also passes it: pass exponents to tell the two apart. Points of
+more than two coordinates (a model with `n_state > 2`) are tested in the plane of their two
+leading principal axes (after the scaling, coordinates constant to the closure tolerance
+$\mathrm{tol}\cdot\sigma$ left out; for two coordinates that plane is the points' own, a
+rotation that leaves $V$ unchanged), where the section of a 2-torus is still a closed curve;
+one coordinate never passes.
+
+The points may have any number of coordinates (`n_state`): the closure test of a period is the
+maximum norm over all of them.
 """
 
 import enum
@@ -101,13 +109,21 @@ def regime_label(code, period=0) -> str:
     }[code]
 
 
-def _closed_curve(ys, curve_factor):
+def _closed_curve(ys, curve_factor, tol):
     n = ys.shape[1]
-    if ys.shape[2] != 2 or n < 32:
+    if ys.shape[2] < 2 or n < 32:
         return jnp.zeros(ys.shape[0], bool)
     centred = ys - jnp.mean(ys, axis=1, keepdims=True)
     std = jnp.std(ys, axis=1, keepdims=True)
     z = centred / jnp.where(std > 0, std, jnp.ones_like(std))
+    if ys.shape[2] > 2:
+        # A coordinate constant to the closure tolerance (a decoupled part at rest on its
+        # orbit) carries no curve: left out, not blown up to unit spread by its rounding noise.
+        # Then the plane of the two leading principal axes of the scaled points.
+        scale = jnp.maximum(1.0, jnp.max(jnp.abs(ys), axis=(1, 2), keepdims=True))
+        z = jnp.where(std > tol * scale, z, jnp.zeros_like(z))
+        _, _, vt = jnp.linalg.svd(z, full_matrices=False)
+        z = jnp.einsum("bnk,bjk->bnj", z, vt[:, :2])
     angle = jnp.arctan2(z[..., 1], z[..., 0])
     r = jnp.hypot(z[..., 0], z[..., 1])
     r_sorted = jnp.take_along_axis(r, jnp.argsort(angle, axis=1), axis=1)
@@ -143,7 +159,8 @@ def classify(ys, exponents=None, spread=None, *, status=None, max_period: int = 
 
     **Arguments:**
 
-    - `ys`: Poincaré sequences, `(batch, n_record, n)` or one `(n_record, n)`.
+    - `ys`: Poincaré sequences, `(batch, n_record, n)` or one `(n_record, n)`, `n` the
+      model's `n_state` (any number of coordinates).
     - `exponents`: the largest exponent $\lambda_1$ per member, `(batch,)`, or spectra sorted
       descending `(batch, n)` (the first column is used), or a (batched) `LyapunovResult`
       (its `exponents`, `spread` and `status` are used). None: classify by the points only.
@@ -272,7 +289,7 @@ def _classify_core(ys, lam, s, status, chaos_threshold, max_period, tol, n_sigma
         )
     else:
         threshold = jnp.full((batch,), jnp.nan, dtype)
-        aperiodic = jnp.where(_closed_curve(ys, curve_factor), Regime.QUASIPERIODIC,
+        aperiodic = jnp.where(_closed_curve(finite, curve_factor, tol), Regime.QUASIPERIODIC,
                               Regime.UNRESOLVED)
     code = jnp.where(failed, Regime.FAILED,
                      jnp.where(periodic, Regime.PERIODIC,
@@ -293,19 +310,19 @@ class RegimeMap(eqx.Module):
     - `params`: the grid, name → `(batch,)` values (flattened).
     - `names`: the grid's parameter names in the order given (first: the x axis of the plot).
     - `code`, `period`, `threshold`: the `Classification` of each member.
-    - `exponents`, `spread`: Lyapunov spectra `(batch, 2)` (NaN when not computed).
+    - `exponents`, `spread`: Lyapunov spectra `(batch, n_state)` (NaN when not computed).
     - `status`: integration status per member.
-    - `points`: the Poincaré points `(batch, n_record, 2)`.
+    - `points`: the Poincaré points `(batch, n_record, n_state)`.
     """
 
     params: dict
     code: Int[Array, " batch"]
     period: Int[Array, " batch"]
     threshold: Float[Array, " batch"]
-    exponents: Float[Array, "batch 2"]
-    spread: Float[Array, "batch 2"]
+    exponents: Float[Array, "batch n_state"]
+    spread: Float[Array, "batch n_state"]
     status: Int[Array, " batch"]
-    points: Float[Array, "batch record 2"]
+    points: Float[Array, "batch record n_state"]
     names: tuple = eqx.field(static=True)
 
 
@@ -328,9 +345,10 @@ def regime_map(model: AbstractPiecewiseModel, grid: dict, y0, n_transient: int, 
 
     **Arguments:**
 
-    - `model`: the base model; the grid overrides some of its array fields.
+    - `model`: the base model, any `AbstractPiecewiseModel` (`SatoModel`, `MullerModel`, a
+      model of your own, ...); the grid overrides some of its array fields.
     - `grid`: field name → 1-D array of values, all of equal length (e.g. `gearjax.grid`).
-    - `y0`: initial state `(2,)`, or one per member `(batch, 2)`.
+    - `y0`: initial state `(n_state,)`, or one per member `(batch, n_state)`.
     - `n_transient`, `n_record`, `n_lyap_periods`: periods (>= 0, >= 2·`max_period`, >= 0).
     - `options`, `solver`, `rtol`, `atol`, `max_steps`, `chunk_size`, `devices`,
       `checkpoint`, `progress`: as `gearjax.sweep` (default `IntegrationOptions()`: Tsit5 at
@@ -360,9 +378,9 @@ def regime_map(model: AbstractPiecewiseModel, grid: dict, y0, n_transient: int, 
                 checkpoint=checkpoint, progress=progress, warn_failed=False, lyapunov=lyap,
                 n_blocks=n_blocks, lyapunov_periods=n_lyap_periods if lyap else None)
     n = len(res)
-    nan2 = np.full((n, 2), np.nan)
-    exps = res.exponents if lyap else nan2
-    spread = res.spread if lyap else nan2
+    nans = np.full((n, model.n_state), np.nan)
+    exps = res.exponents if lyap else nans
+    spread = res.spread if lyap else nans
     cls = classify(res.ys, exps if lyap else None, spread if lyap else None,
                    status=res.status, max_period=max_period, tol=tol,
                    chaos_threshold=chaos_threshold, n_sigma=n_sigma, lambda_floor=lambda_floor)

@@ -458,9 +458,10 @@ def _cmd_sweep(args):
     opts = _integration(args)
     checkpoint = _checkpoint_dir(args)
     try:
-        res = gj.sweep(model, params, np.zeros(2), args.transient, args.record, options=opts,
-                       every=args.every, chunk_size=args.chunk_size, checkpoint=checkpoint,
-                       progress=True, lyapunov=args.lyapunov, classify=args.classify)
+        res = gj.sweep(model, params, np.zeros(model.n_state), args.transient, args.record,
+                       options=opts, every=args.every, chunk_size=args.chunk_size,
+                       checkpoint=checkpoint, progress=True, lyapunov=args.lyapunov,
+                       classify=args.classify)
     except KeyboardInterrupt:
         sys.stderr.write("\n")  # off the progress bar's line
         if checkpoint is None:
@@ -546,12 +547,12 @@ def _regime_figure(res, args):
     import gearjax as gj
 
     n = len(res)
-    nan2 = np.full((n, 2), np.nan)
+    nans = np.full((n, np.shape(res.ys)[-1]), np.nan)
     rmap = gj.RegimeMap(
         params=dict(res.params), code=np.asarray(res.regime), period=np.asarray(res.period),
         threshold=np.full(n, np.nan),
-        exponents=nan2 if res.exponents is None else res.exponents,
-        spread=nan2 if res.spread is None else res.spread, status=res.status, points=res.ys,
+        exponents=nans if res.exponents is None else res.exponents,
+        spread=nans if res.spread is None else res.spread, status=res.status, points=res.ys,
         names=tuple(res.params))
     fig, ax = plt.subplots(figsize=(9, 6 if len(res.params) > 1 else 2.5),
                            layout="constrained")
@@ -594,7 +595,8 @@ def _initial_guess(model, args, opts):
 
     if args.guess:
         return np.array(_parse_pair("--guess", args.guess, "x,v"))
-    sec = gj.poincare(model, np.zeros(2), args.transient, 1, every=args.periods, options=opts)
+    sec = gj.poincare(model, np.zeros(model.n_state), args.transient, 1, every=args.periods,
+                      options=opts)
     return np.asarray(sec.ys[0])
 
 
@@ -721,19 +723,22 @@ def _cmd_lyapunov(args):
     import gearjax as gj
 
     opts = _integration(args)
-    res = gj.lyapunov_spectrum(model, np.zeros(2), args.transient, args.periods, options=opts)
+    res = gj.lyapunov_spectrum(model, np.zeros(model.n_state), args.transient, args.periods,
+                               options=opts)
     # Sections every period of the excitation: z mesh periods for a Müller model with pitch
     # errors on z teeth, else one.
     every = int(getattr(model, "error_period", 1))
-    sec = gj.poincare(model, np.zeros(2), -(-args.transient // every), args.record,
+    sec = gj.poincare(model, np.zeros(model.n_state), -(-args.transient // every), args.record,
                       every=every, options=opts)
     cls = gj.classify(np.asarray(sec.ys)[None], np.asarray(res.exponents)[None],
                       np.asarray(res.spread)[None],
                       max_period=min(16, args.record // 2))
     info = dict(exponents=np.asarray(res.exponents).tolist(),
-                spread=np.asarray(res.spread).tolist(), sum=float(res.sum),
-                minus_two_zeta=-2 * float(model.zeta),
-                regime=gj.Regime(int(np.asarray(cls.code)[0])).name,
+                spread=np.asarray(res.spread).tolist(), sum=float(res.sum))
+    if isinstance(model, gj.AbstractGearModel):
+        # The one-mesh identity: the spectrum sums to the trace of the linear part, -2 zeta.
+        info["minus_two_zeta"] = -2 * float(model.zeta)
+    info.update(regime=gj.Regime(int(np.asarray(cls.code)[0])).name,
                 period=int(np.asarray(cls.period)[0]) * every, section_every=every)
     _print_and_save(info, args, "lyapunov.json", _provenance(args, model, opts))
     return 0

@@ -1,8 +1,10 @@
 """Bifurcation diagrams of continued branches (matplotlib)."""
 
+import zlib
+
 import numpy as np
 
-from .plot import legend_outside, marker_size, symbol
+from .plot import check_component, legend_outside, marker_size, state_symbol, symbol
 
 __all__ = ["plot_branch"]
 
@@ -11,7 +13,21 @@ _MARKERS = {"fold": ("o", "LP"), "period_doubling": ("s", "PD"), "branch_point":
 _KIND_NAMES = {"fold": "fold", "period_doubling": "period doubling",
                "branch_point": "branch point", "grazing_separation": "grazing, tooth separation",
                "grazing_back_flank": "grazing, back flank"}
-_COMPONENTS = {0: "x", 1: "ẋ"}
+# Markers of the grazing kinds of other switching functions (`f"grazing_{name}"`), picked by a
+# hash of the name so that a kind keeps its marker wherever it is drawn.
+_OTHER_GRAZING_MARKERS = (">", "<", "P", "X", "*", "h")
+
+
+def _marker(kind):
+    """`(marker, abbreviation, name)` of a bifurcation kind."""
+    if kind in _MARKERS:
+        return (*_MARKERS[kind], _KIND_NAMES[kind])
+    if kind.startswith("grazing_"):
+        name = kind[len("grazing_"):]
+        marker = _OTHER_GRAZING_MARKERS[zlib.crc32(name.encode()) % len(_OTHER_GRAZING_MARKERS)]
+        return marker, f"G:{name}", f"grazing, {name}"
+    return "x", kind, kind
+
 # gids of the artists `plot_branch` draws; the legend is rebuilt from them on every call, so a
 # second branch on the same axes adds its entries to one legend.
 _GID = "gearjax.plot_branch"
@@ -37,18 +53,21 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
 
     - `branch`: a `Branch` from `continuation` or `switch_branch`.
     - `ax`: a matplotlib `Axes` (default: a new figure's).
-    - `component`: which state component to draw, `0` ($x$) or `1` ($\dot x$) of the stroboscopic
-      section points, or a callable `f(branch) -> array (n,)` (e.g. a response amplitude);
-      bifurcation points are then placed by linear interpolation in arclength.
+    - `component`: which state coordinate of the stroboscopic section points to draw,
+      `0..n_state - 1` (default 0; for a two-state model `0` is $x$, `1` is $\dot x$; a
+      ValueError names any other value), or a callable `f(branch) -> array (n,)` (e.g. a
+      response amplitude); bifurcation points are then placed by linear interpolation in
+      arclength.
     - `overlay`: optional `(param_values, points)` from a brute-force sweep (e.g. Poincaré
       points of `gearjax.poincare` after the transient), drawn as dots sized by their number
-      (`gearjax.plot.marker_size`); `points` of shape `(k,)` or `(k, 2)` (then `component` is
-      taken), `param_values` of shape `(k,)`.
+      (`gearjax.plot.marker_size`); `points` of shape `(k,)` or `(k, n_state)` (then
+      `component` is taken), `param_values` of shape `(k,)`.
     - `color`, `label`: of the branch (one legend entry per branch, on a stable part if any).
     - `annotate`: label the bifurcation points (`LP` fold, `PD` period doubling, `BP` branch
       point, `GS` grazing with tooth separation, `GB` grazing with the back flank: the orbit
-      touches a contact boundary tangentially) with their parameter values. Markers: LP an open
-      circle, PD a square, BP a triangle, GS a downward triangle, GB a diamond (filled).
+      touches a contact boundary tangentially; `G:name` the grazing of another switching
+      function `name` of the model) with their parameter values. Markers: LP an open circle,
+      PD a square, BP a triangle, GS a downward triangle, GB a diamond (filled).
     - `all_section_points`: for a period-$p$ branch draw all $p$ section points
       $y(jT)$, $j = 0..p-1$ (available when the number of segments is a multiple of $p$, as for
       branches from `switch_branch`), as a brute-force diagram shows them; else only $y(0)$.
@@ -60,6 +79,7 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
     import matplotlib.pyplot as plt
 
     params = np.asarray(branch.params, float)
+    n_state = int(np.shape(branch.segment_states)[-1])
     if callable(component):
         curves = [np.asarray(component(branch), float)]
         if curves[0].shape != params.shape:
@@ -68,15 +88,19 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
         comp_name = getattr(component, "__name__", "value")
         comp = None
         idx = [0]
-    elif component in _COMPONENTS:
-        comp = component
+    else:
+        try:
+            comp = check_component(component, n_state)
+        except ValueError:
+            raise ValueError(f"component = {component!r} is out of range; allowed: an integer "
+                             f"0..{n_state - 1} (the state has n_state = {n_state} "
+                             "coordinates) or a callable f(branch)") from None
         idx = (_section_indices(branch.periods, branch.segments) if all_section_points
                else [0])
         curves = [np.asarray(branch.segment_states[:, i, comp], float) for i in idx]
-        comp_name = f"{_COMPONENTS[comp]} at t = nT" if len(idx) == branch.periods else \
-            f"{_COMPONENTS[comp]} at t = n·{branch.periods}T"
-    else:
-        raise ValueError(f"component = {component!r}; allowed: 0 (x), 1 (v) or a callable")
+        sym = state_symbol(comp, n_state)
+        comp_name = f"{sym} at t = nT" if len(idx) == branch.periods else \
+            f"{sym} at t = n·{branch.periods}T"
     if ax is None:
         # Constrained layout keeps the legend (outside the axes) inside the figure.
         _, ax = plt.subplots(layout="constrained")
@@ -96,7 +120,7 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
                     gid=f"{_GID}:{'stable' if stable[a] else 'unstable'}", **line_kwargs)
     s_branch = np.asarray(branch.arclength, float)
     for bp in branch.bifurcations:
-        marker, short = _MARKERS.get(bp.kind, ("x", bp.kind))
+        marker, short, _ = _marker(bp.kind)
         if comp is None:
             ys = [float(np.interp(bp.arclength, s_branch, curves[0]))]
         else:
@@ -115,7 +139,11 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
         pts = np.asarray(pts, float)
         if pts.ndim == 2:
             if comp is None:
-                raise ValueError("overlay points of shape (k, 2) need component 0 or 1")
+                raise ValueError(f"overlay points of shape {pts.shape} need an integer "
+                                 f"component 0..{n_state - 1}, not a callable")
+            if pts.shape[1] != n_state:
+                raise ValueError(f"overlay points have shape {pts.shape}; allowed: (k,) or "
+                                 f"(k, n_state) = (k, {n_state})")
             pts = pts[:, comp]
         if pts.shape != pv.shape:
             raise ValueError(
@@ -140,9 +168,13 @@ def _branch_legend(ax):
     for style, name in (("-", "stable"), ("--", "unstable")):
         if f"{_GID}:{name}" in gids:
             handles.append(Line2D([], [], color="0.25", linestyle=style, label=name))
-    for kind, (marker, short) in _MARKERS.items():
-        if f"{_GID}:bif:{kind}" in gids:
+    prefix = f"{_GID}:bif:"
+    others = sorted(g[len(prefix):] for g in gids
+                    if g.startswith(prefix) and g[len(prefix):] not in _MARKERS)
+    for kind in (*_MARKERS, *others):
+        if f"{prefix}{kind}" in gids:
+            marker, short, name = _marker(kind)
             handles.append(Line2D([], [], color="k", marker=marker, linestyle="none",
                                   markerfacecolor="none" if kind == "fold" else "k",
-                                  markersize=6, label=f"{short}: {_KIND_NAMES[kind]}"))
+                                  markersize=6, label=f"{short}: {name}"))
     legend_outside(ax, handles=handles, fontsize=8)

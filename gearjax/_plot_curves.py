@@ -7,6 +7,8 @@ they read on any background. `plot_regime_map(..., curves=)` and `plot_map(..., 
 this module.
 """
 
+import zlib
+
 import numpy as np
 
 from ._curves import (
@@ -19,6 +21,7 @@ from ._curves import (
     GRAZING_SEPARATION,
     PERIOD_DOUBLING,
     BifurcationCurve,
+    is_curve_kind,
 )
 from .plot import legend_outside, symbol
 
@@ -39,7 +42,32 @@ CURVE_STYLES = {
 }
 """The line style of each kind of curve: fold solid, period doubling dashed, grazing with tooth
 separation dotted, grazing with the back flank dash-dotted (matplotlib's dash patterns, which
-scale with the line width)."""
+scale with the line width). The grazing of another switching function `name` of a model (kind
+`f"grazing_{name}"`) gets one of `OTHER_GRAZING_STYLES`, picked by a hash of `name` (so it
+keeps its style wherever it is drawn), and the abbreviation `G:name`."""
+OTHER_GRAZING_STYLES = ((0, (3, 1, 1, 1, 1, 1)), (0, (1, 1)), (0, (5, 1)),
+                        (0, (3, 1, 3, 1, 1, 1)), (0, (6, 2, 1, 2, 1, 2)))
+
+
+def _style(kind):
+    if kind in CURVE_STYLES:
+        return CURVE_STYLES[kind]
+    name = kind[len("grazing_"):]
+    return OTHER_GRAZING_STYLES[zlib.crc32(name.encode()) % len(OTHER_GRAZING_STYLES)]
+
+
+def _abbreviation(kind):
+    if kind in ABBREVIATIONS:
+        return ABBREVIATIONS[kind]
+    if isinstance(kind, str) and kind.startswith("grazing_"):
+        return f"G:{kind[len('grazing_'):]}"
+    return str(kind)
+
+
+def _kind_name(kind):
+    if kind in _KIND_NAMES:
+        return _KIND_NAMES[kind]
+    return f"grazing, {kind[len('grazing_'):]}"
 
 _COLOUR = "k"
 _UNSTABLE_COLOUR = "0.45"
@@ -74,8 +102,9 @@ def _as_curves(curves, name="curves"):
     for i, c in enumerate(items):
         if not isinstance(c, BifurcationCurve):
             raise ValueError(f"{name}[{i}] is a {type(c).__name__}, not a BifurcationCurve")
-        if c.kind not in CURVE_KINDS:
-            raise ValueError(f"{name}[{i}].kind = {c.kind!r}; allowed: {CURVE_KINDS}")
+        if not is_curve_kind(c.kind):
+            raise ValueError(f"{name}[{i}].kind = {c.kind!r}; allowed: {CURVE_KINDS[:2]} or a "
+                             "grazing kind 'grazing_<name>' of the model's switching functions")
     return list(items)
 
 
@@ -105,8 +134,7 @@ def _plane(curves, x, y, name="curves"):
 
 def _special_label(curve, point):
     if point.kind == CROSSING:
-        other = ABBREVIATIONS.get(point.crossed, str(point.crossed))
-        text = f"{ABBREVIATIONS[curve.kind]}×{other}"
+        text = f"{_abbreviation(curve.kind)}×{_abbreviation(point.crossed)}"
     else:
         text = _SPECIAL_SHORT.get(point.kind, point.kind)
     return text if point.located else text + "?"
@@ -114,17 +142,16 @@ def _special_label(curve, point):
 
 def curve_legend_handles(ax):
     """Legend handles for what `plot_bifurcation_curves` drew on `ax`: one per kind of curve
-    present (in `CURVE_KINDS` order), "orbit unstable" if a light part was drawn, then one per
-    kind of special point present."""
+    present (in `CURVE_KINDS` order, then other grazing kinds by name), "orbit unstable" if a
+    light part was drawn, then one per kind of special point present."""
     from matplotlib.lines import Line2D
 
     gids = {str(line.get_gid()) for line in ax.get_lines()}
     handles = []
-    for kind in CURVE_KINDS:
-        if any(g.startswith(f"{_GID}:curve:{kind}:") for g in gids):
-            handles.append(Line2D([], [], color=_COLOUR, linestyle=CURVE_STYLES[kind],
-                                  linewidth=1.6, path_effects=_halo(1.6),
-                                  label=f"{ABBREVIATIONS[kind]}: {_KIND_NAMES[kind]}"))
+    for kind in _kinds_drawn(gids):
+        handles.append(Line2D([], [], color=_COLOUR, linestyle=_style(kind),
+                              linewidth=1.6, path_effects=_halo(1.6),
+                              label=f"{_abbreviation(kind)}: {_kind_name(kind)}"))
     if any(g.startswith(f"{_GID}:curve:") and g.endswith(":light") for g in gids):
         handles.append(Line2D([], [], color=_UNSTABLE_COLOUR, linewidth=1.6 * _UNSTABLE_WIDTH,
                               label="orbit unstable"))
@@ -137,9 +164,20 @@ def curve_legend_handles(ax):
     return handles
 
 
-def _legend_labels():
-    """Every label `curve_legend_handles` can give (to tell its entries from a map's)."""
-    return ({f"{ABBREVIATIONS[k]}: {_KIND_NAMES[k]}" for k in CURVE_KINDS} | {"orbit unstable"}
+def _kinds_drawn(gids):
+    """The kinds of curve drawn (by their artists' gids): `CURVE_KINDS` order, then the
+    others by name."""
+    prefix = f"{_GID}:curve:"
+    drawn = {g[len(prefix):].rsplit(":", 1)[0] for g in gids if g.startswith(prefix)}
+    return [k for k in CURVE_KINDS if k in drawn] + sorted(drawn - set(CURVE_KINDS))
+
+
+def _legend_labels(ax):
+    """Every label `curve_legend_handles` can give on `ax` (to tell its entries from a
+    map's)."""
+    gids = {str(line.get_gid()) for line in ax.get_lines()}
+    kinds = set(CURVE_KINDS) | set(_kinds_drawn(gids))
+    return ({f"{_abbreviation(k)}: {_kind_name(k)}" for k in kinds} | {"orbit unstable"}
             | {label for _, _, label in _SPECIAL.values()})
 
 
@@ -147,7 +185,7 @@ def _curves_legend(ax, **kwargs):
     """One legend outside the axes: the entries of a legend already there (e.g. a regime map's
     categories) that are not ours, then the curves'."""
     old = ax.get_legend()
-    ours = _legend_labels()
+    ours = _legend_labels(ax)
     handles = []
     if old is not None:
         for handle, text in zip(old.legend_handles, old.get_texts()):
@@ -219,7 +257,7 @@ def plot_bifurcation_curves(curves, ax=None, *, x=None, y=None, legend=True, ann
         xs = np.asarray(curve.values[x], float)
         ys = np.asarray(curve.values[y], float)
         stable = np.asarray(curve.stable, bool)
-        style = CURVE_STYLES[curve.kind]
+        style = _style(curve.kind)
         # Contiguous runs of equal stability; each run shares its end point with the next one.
         breaks = np.flatnonzero(stable[1:] != stable[:-1]) + 1
         starts = np.concatenate([[0], breaks]).astype(int)

@@ -5,7 +5,9 @@ their parameter values with red crosses along the bottom axis (or leaves them ou
 `show_failed=False`), and `plot_map` leaves their cells blank.
 
 Conventions of every gearjax figure: parameters are labelled with the paper's symbols
-(`SYMBOLS`: ν, ζ, η, ...), the state as $x$ and $\dot x$; a diverging colour map (a λ₁ map in
+(`SYMBOLS`: ν, ζ, η, ...), the state of a two-state model as $x$ and $\dot x$, component $i$ of
+a larger state as $y_i$ (every function that draws a state coordinate takes `component=`, the
+index of the coordinate drawn, 0 by default); a diverging colour map (a λ₁ map in
 `coolwarm`) is centred on zero, so that zero is its middle (white) colour; marker sizes follow
 the number of points drawn (`marker_size`); legends sit outside the axes, never on the data.
 """
@@ -17,6 +19,28 @@ SYMBOLS = {"nu": "ν", "zeta": "ζ", "B": "B", "B0": "B₀", "eta": "η", "theta
            "lambda1": "λ₁", "x": "x", "v": "ẋ"}
 r"""The paper's symbol of each parameter (and of the state components `x`, `v`: $x$, $\dot x$)."""
 STATE_LABELS = ("x (Poincaré section)", "ẋ (Poincaré section)")
+_SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+
+
+def check_component(component, n_state: int) -> int:
+    """`component` as an int, checked to index a state of `n_state` coordinates.
+
+    Raises a ValueError naming `component`, its value and the allowed range
+    `0..n_state - 1`.
+    """
+    if isinstance(component, bool) or not isinstance(component, (int, np.integer)) \
+            or not 0 <= int(component) < n_state:
+        raise ValueError(f"component = {component!r} is out of range; allowed: an integer "
+                         f"0..{n_state - 1} (the state has n_state = {n_state} coordinates)")
+    return int(component)
+
+
+def state_symbol(component: int, n_state: int) -> str:
+    r"""The symbol of state coordinate `component`: $x$, $\dot x$ for a two-state model,
+    $y_i$ otherwise."""
+    if n_state == 2:
+        return ("x", "ẋ")[component]
+    return "y" + str(component).translate(_SUBSCRIPTS)
 
 # Matplotlib's diverging colour maps: their middle colour means "zero", so `plot_map` centres
 # them on 0 unless told otherwise.
@@ -71,7 +95,8 @@ def plot_bifurcation(result, param=None, *, component=0, ax=None, s=None, alpha=
 
     - `result`: a `gearjax.SweepResult`.
     - `param`: the parameter on the horizontal axis (default: the first swept one).
-    - `component`: 0 for $x$, 1 for $\dot x$ (`v`).
+    - `component`: the state coordinate drawn, `0..n_state - 1` (default 0; for a two-state
+      model 0 is $x$, 1 is $\dot x$); a ValueError names any other value.
     - `ax`: matplotlib axes (default: a new figure).
     - `s`, `alpha`, `color`: marker area (points²), opacity and colour of the points (default:
       `marker_size` and `marker_alpha` of the number of points drawn).
@@ -80,11 +105,14 @@ def plot_bifurcation(result, param=None, *, component=0, ax=None, s=None, alpha=
 
     **Returns:** the axes.
     """
+    ys = np.asarray(result.ys)
+    n_state = ys.shape[-1]
+    component = check_component(component, n_state)
     ax = _axes(ax)
     param = param or next(iter(result.params))
     p = np.asarray(result.params[param])
     ok = np.asarray(result.ok)
-    pts = np.asarray(result.ys)[ok, :, component]
+    pts = ys[ok, :, component]
     xs = np.repeat(p[ok], pts.shape[1])
     n = xs.size
     ax.scatter(xs, pts.reshape(-1), s=marker_size(n) if s is None else s,
@@ -96,7 +124,8 @@ def plot_bifurcation(result, param=None, *, component=0, ax=None, s=None, alpha=
                 label=f"failed ({(~ok).sum()})")
         legend_outside(ax, fontsize=8)
     ax.set_xlabel(symbol(param))
-    ax.set_ylabel(STATE_LABELS[component])
+    ax.set_ylabel(STATE_LABELS[component] if n_state == 2 else
+                  f"{state_symbol(component, n_state)} (Poincaré section)")
     return ax
 
 

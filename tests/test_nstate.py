@@ -265,6 +265,116 @@ def test_grazing_on_the_sato_part_has_the_sato_kind(grazing_branch):
 
 
 # ---------------------------------------------------------------------------------------------
+# Lyapunov spectra, sweeps, classification, regime maps
+
+
+@pytest.mark.slow  # about 1.5 min on 2 cores (the 4-state tangent flow's compilation)
+def test_lyapunov_spectrum_sums_to_the_trace():
+    sato, model = both(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)
+    r = gj.lyapunov_spectrum(model, np.zeros(4), 50, 100, **OPTS)
+    assert r.exponents.shape == (4,)
+    trace = -2 * 0.08 - 2 * LINEAR["zeta2"]
+    assert abs(float(r.sum) - trace) < 1e-6
+    assert np.all(np.diff(np.asarray(r.exponents)) <= 0)
+
+
+# One grid and one set of settings for the sweep and the regime map, which share the compiled
+# lane engine.
+GRID = dict(nu=np.array([1.2, 1.5]), zeta2=np.array([0.1, 0.2]))
+RUN = dict(n_transient=100, n_record=32, n_lyap_periods=40)
+
+
+@pytest.fixture(scope="module")
+def sweep_result():
+    _, model = both(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)
+    return gj.sweep(model, gj.grid(**GRID), np.zeros(4), RUN["n_transient"], RUN["n_record"],
+                    lyapunov=True, classify=True, lyapunov_periods=RUN["n_lyap_periods"],
+                    progress=False, **OPTS)
+
+
+@pytest.mark.slow  # about 3 min on 2 cores (the lane engine with tangents, 4 states)
+def test_sweep_with_lyapunov_and_classification(sweep_result):
+    res = sweep_result
+    n = RUN["n_record"]
+    assert res.ys.shape == (4, n, 4) and res.exponents.shape == (4, 4)
+    assert np.all(res.ok)
+    trace = -2 * 0.08 - 2 * np.asarray(res.params["zeta2"])
+    np.testing.assert_allclose(np.sum(res.exponents, axis=1), trace, rtol=0, atol=1e-6)
+    # The linear part is on its closed-form orbit after the transient (decay e^{-0.1 t}).
+    for k, (nu, z2) in enumerate(zip(res.params["nu"], res.params["zeta2"])):
+        np.testing.assert_allclose(res.ys[k, :, 2:], np.tile(linear_orbit(nu, z2), (n, 1)),
+                                   atol=1e-6)
+    assert res.regime.shape == (4,)
+    # The classification of the 4-state points agrees with that of the Sato part alone.
+    cls = gj.classify(res.ys[:, :, :2])
+    cls4 = gj.classify(res.ys)
+    np.testing.assert_array_equal(np.asarray(cls4.code), np.asarray(cls.code))
+    np.testing.assert_array_equal(np.asarray(cls4.period), np.asarray(cls.period))
+
+
+def test_classify_quasiperiodic_points_in_four_dimensions():
+    # A closed curve in R^4 (the section of a 2-torus): quasi-periodic by the closed-curve
+    # test without exponents; a cloud filling a 4-ball is not.
+    k = np.arange(200)
+    phi = 2 * np.pi * k * (math.sqrt(5) - 1) / 2
+    curve = np.stack([np.cos(phi), np.sin(phi), 0.5 * np.cos(phi + 1), 0.3 * np.sin(phi)], -1)
+    cloud = np.random.default_rng(0).normal(size=(200, 4))
+    cls = gj.classify(np.stack([curve, cloud]))
+    assert [int(c) for c in cls.code] == [gj.Regime.QUASIPERIODIC, gj.Regime.UNRESOLVED]
+
+
+@pytest.mark.slow  # shares the sweep's compilation; about 1 min more
+def test_regime_map_runs_on_four_states(sweep_result):
+    _, model = both(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)
+    rmap = gj.regime_map(model, gj.grid(**GRID), np.zeros(4), *RUN.values(), progress=False,
+                         **OPTS)
+    assert rmap.points.shape == (4, RUN["n_record"], 4) and rmap.exponents.shape == (4, 4)
+    # The same runs as the sweep's: the same exponents and regimes.
+    np.testing.assert_array_equal(np.asarray(rmap.exponents), sweep_result.exponents)
+    np.testing.assert_array_equal(np.asarray(rmap.code), sweep_result.regime)
+    ax = gj.plot_regime_map(rmap)
+    assert ax.get_xlabel() == "ν" and ax.get_ylabel() == "zeta2"
+
+
+# ---------------------------------------------------------------------------------------------
+# Plots pick the coordinate
+
+
+@pytest.mark.slow  # needs the sweep fixture above
+def test_plot_bifurcation_draws_component_two(sweep_result):
+    res = sweep_result
+    ax = gj.plot_bifurcation(res, component=2)
+    offsets = ax.collections[0].get_offsets()
+    np.testing.assert_array_equal(np.asarray(offsets)[:, 1], res.ys[:, :, 2].reshape(-1))
+    assert ax.get_ylabel() == "y₂ (Poincaré section)"
+    for bad in (4, -1, 1.5, True):
+        with pytest.raises(ValueError, match=r"component = .* allowed: an integer 0\.\.3"):
+            gj.plot_bifurcation(res, component=bad)
+
+
+@pytest.mark.slow  # about 1.5 min on 2 cores (a 4-state continuation)
+def test_plot_branch_draws_component_two():
+    _, model = both(zeta=0.1, nu=0.8, B=0.3, B0=1.0, eta=7.0, stiffness=1.0)
+    orbit = gj.find_periodic_orbit(model, np.array([1.0, 0.0, 0.0, 0.0]), **OPTS)
+    br = gj.continuation(model, "nu", orbit, (0.78, 0.82), step=0.01, max_steps=5,
+                         locate=False, progress=False, **OPTS)
+    ax = gj.plot_branch(br, component=2)
+    line = ax.get_lines()[0]
+    np.testing.assert_array_equal(line.get_ydata(), br.segment_states[:, 0, 2])
+    np.testing.assert_array_equal(line.get_xdata(), br.params)
+    # ... which is the closed-form response of the linear part.
+    np.testing.assert_allclose(line.get_ydata(), [linear_orbit(nu)[0] for nu in br.params],
+                               atol=1e-8)
+    assert ax.get_ylabel().startswith("y₂")
+    with pytest.raises(ValueError, match=r"component = 4 .* allowed: an integer 0\.\.3"):
+        gj.plot_branch(br, component=4)
+    pts = np.tile(br.states[:1], (3, 1))
+    ax = gj.plot_branch(br, component=3, overlay=(np.full(3, 0.8), pts))
+    np.testing.assert_array_equal(np.asarray(ax.collections[0].get_offsets())[:, 1],
+                                  pts[:, 3])
+
+
+# ---------------------------------------------------------------------------------------------
 # Fitting
 
 
@@ -298,3 +408,38 @@ def test_fit_refuses_what_a_four_state_model_cannot_do():
         gj.fit(model, ts, te, ("nu",), observation=4, y0_guess=np.zeros(4))
     with pytest.raises(ValueError, match=r"y0_guess = .* state of shape \(4,\)"):
         gj.fit(model, ts, te, ("nu",), y0_guess=np.zeros(2))
+
+
+def test_grazing_kinds_of_other_switching_functions_are_drawn_and_named():
+    # A model's own switching function (here named "clearance") gives the kind
+    # "grazing_clearance": plot_branch marks it and plot_bifurcation_curves draws its curve,
+    # each with a legend entry naming it (stand-ins: no integration needed).
+    import types
+
+    import matplotlib.pyplot as plt
+
+    s = np.linspace(0.0, 1.0, 20)
+    states = np.stack([1.0 + s, -s, 0.5 * s, s ** 2], axis=1)
+    bif = types.SimpleNamespace(kind="grazing_clearance", param_value=0.5,
+                                segment_states=states[10][None], arclength=0.5)
+    branch = types.SimpleNamespace(param="nu", params=s, stable=np.ones(20, bool),
+                                   segment_states=states[:, None, :], arclength=s,
+                                   bifurcations=[bif], periods=1, segments=1)
+    fig, ax = plt.subplots(layout="constrained")
+    gj.plot_branch(branch, ax=ax, component=3)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "G:clearance: grazing, clearance" in labels
+    marked = [ln for ln in ax.get_lines() if str(ln.get_gid()).endswith(":grazing_clearance")]
+    assert len(marked) == 1 and marked[0].get_ydata()[0] == states[10, 3]
+    plt.close(fig)
+    curve = gj.BifurcationCurve(
+        kind="grazing_clearance", params=("nu", "F2"), values={"nu": s, "F2": 2 * s},
+        states=states, segment_states=states[:, None, :], multipliers=np.zeros((20, 4)),
+        stable=np.ones(20, bool), grazing_times=s, arclength=s, special_points=[],
+        termination="bounds", model=None, periods=1, segments=1, bounds={})
+    fig, ax = plt.subplots(layout="constrained")
+    gj.plot_bifurcation_curves(curve, ax=ax)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["G:clearance: grazing, clearance"]
+    np.testing.assert_array_equal(ax.get_lines()[0].get_ydata(), 2 * s)
+    plt.close(fig)
