@@ -567,12 +567,12 @@ def _regime_figure(res, args):
     import gearjax as gj
 
     n = len(res)
-    nan2 = np.full((n, 2), np.nan)
+    nans = np.full((n, np.shape(res.ys)[-1]), np.nan)
     rmap = gj.RegimeMap(
         params=dict(res.params), code=np.asarray(res.regime), period=np.asarray(res.period),
         threshold=np.full(n, np.nan),
-        exponents=nan2 if res.exponents is None else res.exponents,
-        spread=nan2 if res.spread is None else res.spread, status=res.status, points=res.ys,
+        exponents=nans if res.exponents is None else res.exponents,
+        spread=nans if res.spread is None else res.spread, status=res.status, points=res.ys,
         names=tuple(res.params))
     fig, ax = plt.subplots(figsize=(9, 6 if len(res.params) > 1 else 2.5),
                            layout="constrained")
@@ -768,11 +768,13 @@ def _cmd_lyapunov(args):
                       max_period=min(16, args.record // 2))
     info = dict(exponents=np.asarray(res.exponents).tolist(),
                 spread=np.asarray(res.spread).tolist(), sum=float(res.sum),
-                minus_two_zeta=-2 * float(model.zeta),
                 # The divergence of the vector field, the exponents' exact sum (-2 zeta for
                 # the one-mesh models).
-                damping_trace=float(getattr(model, "damping_trace", -2 * model.zeta)),
-                regime=gj.Regime(int(np.asarray(cls.code)[0])).name,
+                damping_trace=float(getattr(model, "damping_trace", -2 * model.zeta)))
+    if isinstance(model, gj.AbstractGearModel):
+        # The one-mesh identity: the spectrum sums to the trace of the linear part, -2 zeta.
+        info["minus_two_zeta"] = -2 * float(model.zeta)
+    info.update(regime=gj.Regime(int(np.asarray(cls.code)[0])).name,
                 period=int(np.asarray(cls.period)[0]) * every, section_every=every)
     _print_and_save(info, args, "lyapunov.json", _provenance(args, model, opts))
     return 0
