@@ -691,8 +691,8 @@ def poincare(model: AbstractPiecewiseModel, y0, n_transient: int, n_record: int,
             model, opts, entry="poincare", n_transient=n_transient, n_record=n_record,
             every=every, t0=t0, engine=engine or "lanes", batch=int(np.shape(y0)[0])))
     if engine == "lanes":
-        raise ValueError("engine = 'lanes' needs a batch of initial states y0 (batch, n_state); one "
-                         "state runs on the diffrax path")
+        raise ValueError("engine = 'lanes' needs a batch of initial states y0 (batch, "
+                         "n_state); one state runs on the diffrax path")
     y0 = _as_state(y0)
     _warn_dtype(y0, opts.rtol)
     # t0 and n_transient are traced (no recompilation when they change); n_record sets a shape.

@@ -46,7 +46,8 @@ def test_paper_command_writes_every_figure(tmp_path):
         assert json.loads(str(z["provenance"]))["model"]["eta"] == 14.0
 
 
-@pytest.mark.slow  # ~25 s; the default run keeps test_sweep_command_values_match_reference_for_a_list
+# Slow: ~25 s; the default run keeps test_sweep_command_values_match_reference_for_a_list
+@pytest.mark.slow
 def test_sweep_command(tmp_path):
     out = _cli("sweep", "--param", "nu=1.2:1.8:3", "--set", "zeta=0.08", "--transient", "2",
                "--record", "4", "--lyapunov", "--classify", "--out", str(tmp_path))

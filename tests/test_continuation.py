@@ -285,7 +285,9 @@ def period_two(pd_branches):
     return switch_branch(pd_branches[0], 0, bounds=(0.1, 0.2), step=0.01)
 
 
-@pytest.mark.slow  # ~115 s quiet (its own period-2 branch); switch_branch stays in tests/test_curves.py (slow) and CI
+# Slow: ~115 s quiet (its own period-2 branch); switch_branch stays in tests/test_curves.py (slow)
+# and CI
+@pytest.mark.slow
 def test_switch_to_period_two_and_next_doubling(pd_branches, period_two):
     b2 = period_two
     assert b2.periods == 2 and b2.segments == 2 and b2.termination == "bounds"

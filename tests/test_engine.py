@@ -173,7 +173,8 @@ def test_member_results_are_bit_identical_across_lanes_and_neighbours():
     np.testing.assert_array_equal(np.asarray(sub.ys[:3]), np.asarray(runs[0].ys[order]))
 
 
-@pytest.mark.slow  # ~55 s (a subprocess per device count); the default run keeps the lanes/neighbours identity
+# Slow: ~55 s (a subprocess per device count); the default run keeps the lanes/neighbours identity
+@pytest.mark.slow
 def test_member_results_are_bit_identical_across_device_counts():
     # Two forced host devices (a fresh process: the device count is fixed when JAX starts).
     script = textwrap.dedent("""

@@ -306,7 +306,8 @@ def test_a_failed_state_stays_failed():
     assert bool(ok.ok) and np.all(np.isfinite(np.asarray(ok.y)))
 
 
-@pytest.mark.slow  # ~35 s; the default run keeps test_sato's jacfwd of one period against the reference
+# Slow: ~35 s; the default run keeps test_sato's jacfwd of one period against the reference
+@pytest.mark.slow
 def test_jacfwd_through_advance_against_reference_finite_differences():
     model = _model(BACK_FLANK)
     T = 2 * math.pi / BACK_FLANK["nu"]

@@ -160,7 +160,8 @@ def test_qr_lyapunov_periodic_orbit_equals_floquet():
     np.testing.assert_allclose(np.sort(late)[::-1], floquet, atol=1e-7)
 
 
-@pytest.mark.slow  # ~17 s; the default run keeps test_lyapunov's chaotic lambda_1 against this reference
+# Slow: ~17 s; the default run keeps test_lyapunov's chaotic lambda_1 against this reference
+@pytest.mark.slow
 def test_qr_lyapunov_chaotic_is_positive():
     # Fig. 1 of the paper: chaotic.  150 periods after a 100-period transient (~7 s).
     T = period(FIG1["nu"])

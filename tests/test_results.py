@@ -61,7 +61,8 @@ def test_provenance_of_poincare_lyapunov_and_their_use_under_jit():
     assert json.loads(json.dumps(ode.provenance)) == ode.provenance
 
 
-@pytest.mark.slow  # ~30 s (a continuation); the default run keeps the sweep and poincare provenance tests
+# Slow: ~30 s (a continuation); the default run keeps the sweep and poincare provenance tests
+@pytest.mark.slow
 def test_provenance_of_orbit_and_branch():
     model = gj.SatoModel(**BASE)
     opts = gj.IntegrationOptions(solver=diffrax.Tsit5(), rtol=1e-10, atol=1e-10)

@@ -78,7 +78,8 @@ LYAP_NUS = np.array([1.2, 2.0, 2.6])  # periodic responses at zeta = 0.1 (no cha
 
 
 # The diffrax engine's variant is slow (37 s): CI runs it with -m slow.
-@pytest.mark.slow  # ~55 s; the default run keeps Lyapunov sweeps in test_bearing/test_nstate/test_user_model
+# Slow: ~55 s; the default run keeps Lyapunov sweeps in test_bearing/test_nstate/test_user_model
+@pytest.mark.slow
 @pytest.mark.parametrize("engine", [pytest.param("diffrax", marks=pytest.mark.slow), "lanes"])
 def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum(engine):
     model = gj.SatoModel(**LYAP_BASE)
