@@ -61,6 +61,10 @@ from ._models.muller import (
     torques_to_excitation as torques_to_excitation,
 )
 from ._models.sato import SatoModel as SatoModel
+from ._models.switched import (
+    check_continuity as check_continuity,
+    SwitchedModel as SwitchedModel,
+)
 from ._newton import DampedNewton as DampedNewton
 from ._options import IntegrationOptions as IntegrationOptions
 from ._physical import SpurGearPair as SpurGearPair
