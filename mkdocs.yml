@@ -56,6 +56,7 @@ plugins:
 nav:
   - Home: README.md
   - Models: models.md
+  - Your own model: user_models.md
   - Integration: integration.md
   - Lane engine: engine.md
   - Sweeps: sweep.md
@@ -75,6 +76,7 @@ nav:
       - From a gear pair: notebooks/gear_pair_to_model.ipynb
       - Sweeps and regime maps: notebooks/sweeps_and_regime_maps.ipynb
       - Fitting transmission error: notebooks/fitting_transmission_error.ipynb
+      - Your own model (bilinear oscillator): notebooks/user_model_bilinear.ipynb
   - API reference:
       - api/index.md
       - Models: api/models.md

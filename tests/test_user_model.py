@@ -11,6 +11,8 @@ response that never reaches the gap. The class below is the one of `docs/user_mo
 """
 
 import math
+import os
+import re
 
 import equinox as eqx
 import jax
@@ -249,3 +251,23 @@ def test_sweep_with_lyapunov_and_classification_on_the_lane_engine():
     assert [gj.regime_label(r, p) for r, p in zip(res.regime, res.period)] == [
         "period 2", "period 1", "period 1", "period 1"]
     assert np.all(res.exponents[:, 0] < 0)
+
+
+def test_the_documented_class_is_this_one():
+    # docs/user_models.md's code block runs as written and defines the same model.
+    path = os.path.join(os.path.dirname(__file__), os.pardir, "docs", "user_models.md")
+    with open(path, encoding="utf-8") as f:
+        blocks = re.findall(r"^```python\n(.*?)^```\s*$", f.read(), flags=re.S | re.M)
+    assert len(blocks) == 1
+    space = {}
+    exec(compile(blocks[0], "user_models.md", "exec"), space)
+    doc = space["model"]
+    assert type(doc).__name__ == "Bilinear" and doc.switching_names == ("stop",)
+    ts = jnp.linspace(0.0, 5.0, 6)
+    ys = jnp.stack([jnp.linspace(0.0, 2.0, 6), jnp.linspace(1.0, -1.0, 6)], axis=-1)
+    mine = model_at(1.0)
+    np.testing.assert_array_equal(doc.vector_field(ts, ys), mine.vector_field(ts, ys))
+    np.testing.assert_array_equal(doc.switching_functions(ts, ys),
+                                  mine.switching_functions(ts, ys))
+    with pytest.raises(ValueError, match="alpha = -1.0 is out of range"):
+        type(doc)(zeta=0.05, alpha=-1.0, gap=1.0, F=0.5, nu=1.0)
