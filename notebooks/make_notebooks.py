@@ -231,6 +231,109 @@ print(json_path, png_path)
 print({k: report[k] for k in ("params", "stderr", "rss", "dof", "converged")})
 assert report["params"] == result.params"""),
     ],
+    "user_model_bilinear.ipynb": [
+        ("md", "# Your own model: the bilinear oscillator\n\nA model of your own goes through "
+               "every analysis of gearjax once it is a `gj.SwitchedModel`: its parameters, "
+               "`n_state`, its switching surfaces and the smooth vector field of each region "
+               "(`docs/user_models.md`). The example: the oscillator with one clearance of "
+               "Shaw & Holmes (J. Sound Vib. 90(1), 1983), "
+               "$x'' + 2\\zeta x' + x + \\alpha (x - g) H(x - g) = F\\cos\\nu t$, a stop of "
+               "relative stiffness $\\alpha$ beyond the gap $g$. It is linear on each side, so "
+               "its response below the gap, and the gap at which that response grazes the "
+               "stop, are closed forms to compare with."),
+        ("code", SETUP + """
+import jax.numpy as jnp"""),
+        ("code", """class Bilinear(gj.SwitchedModel):
+    \"\"\"x'' + 2 zeta x' + x + alpha (x - g) H(x - g) = F cos(nu t): a stop beyond the gap g.\"\"\"
+
+    zeta: float
+    alpha: float
+    gap: float
+    F: float
+    nu: float
+
+    n_state = 2
+
+    @property
+    def switching_names(self):
+        return ("stop",)
+
+    def switching_surfaces(self, t, y):
+        return jnp.stack([y[0] - self.gap])          # > 0 while the stop is engaged
+
+    def region_vector_field(self, t, y, side, piece, t_period):
+        x, v = y[0], y[1]
+        k = jnp.where(side[0] > 0, self.alpha, 0.0)  # the stop's stiffness, where engaged
+        a = self.F * jnp.cos(self.nu * t) - 2 * self.zeta * v - x - k * (x - self.gap)
+        return jnp.stack([v, a])
+
+    def check(self):
+        return gj.check_fields(self, [
+            ("zeta", "zeta", dict(low=0.0, allowed="zeta >= 0")),
+            ("alpha", "alpha", dict(low=0.0, allowed="alpha >= 0")),
+            ("gap", "gap", dict(allowed="any finite gap")),
+            ("F", "F", dict(allowed="any finite amplitude")),
+            ("nu", "nu", dict(low=0.0, low_open=True, allowed="nu > 0")),
+        ])
+
+
+P = dict(zeta=0.05, alpha=4.0, gap=1.0, F=0.5)
+model = Bilinear(**P, nu=1.0)
+# The one requirement: the field is continuous across the stop (no jump at x = g).
+print("jumps on the stop:", gj.check_continuity(model, np.linspace(0, 6, 4),
+                                                 jnp.array([[1.0, -2.0], [1.0, -0.5],
+                                                            [1.0, 0.5], [1.0, 2.0]])).ravel())
+
+
+def linear_amplitude(nu, zeta=P["zeta"], F=P["F"]):
+    \"\"\"|A| of the free side's steady state x = Re(A e^{i nu t}): it grazes the stop at |A| = g.\"\"\"
+    return np.abs(F / (1 - nu**2 + 2j * zeta * nu))"""),
+        ("md", "**A trajectory.** Near resonance the response reaches beyond the gap every "
+               "period; each switch is located as an event and the integration restarts there "
+               "in the other region."),
+        ("code", """T = float(model.period)
+ts = np.linspace(0.0, 40 * T, 2001)
+sol = gj.simulate(model, np.zeros(2), ts[-1], ts=ts)
+print(f"{int(sol.stats.num_events)} switches, {int(sol.stats.num_accepted_steps)} steps")
+fig, ax = plt.subplots(figsize=(9, 3))
+ax.plot(sol.ts, sol.ys[:, 0], lw=0.8)
+ax.axhline(P["gap"], color="k", ls="--", lw=0.8, label="gap g")
+ax.set(xlabel="t", ylabel="x", title="from rest at ν = 1"); ax.legend()
+plt.show()"""),
+        ("md", "**A sweep in ν** on the lane engine, with the Lyapunov spectrum of every member "
+               "and its classification. The response stays linear (period 1, below the gap) "
+               "until $|A(\\nu)| = g$; the exponents sum to $-2\\zeta$ exactly (the divergence "
+               "of the field is $-2\\zeta$ on both sides), a check of every member."),
+        ("code", """nus = np.linspace(0.5, 2.0, 40 if SMALL else 300)
+n_transient, n_record = (60, 16) if SMALL else (200, 32)
+res = gj.sweep(model, {"nu": nus}, np.zeros(2), n_transient, n_record, lyapunov=True,
+               classify=True)
+assert res.n_failed == 0
+print("max |sum of exponents + 2 zeta|:", np.max(np.abs(res.exponents.sum(axis=1) + 0.1)))
+labels = [gj.regime_label(r, p) for r, p in zip(res.regime, res.period)]
+print({k: labels.count(k) for k in sorted(set(labels))})
+fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+gj.plot_bifurcation(res, "nu", ax=ax[0], s=3 if SMALL else 1)
+ax[0].axhline(P["gap"], color="k", ls="--", lw=0.8)
+ax[0].set_title("Poincaré points; dashed: the gap")
+ax[1].plot(nus, res.exponents[:, 0], ".", ms=3)
+ax[1].axhline(-P["zeta"], color="k", lw=0.5)
+ax[1].set(xlabel="ν", ylabel="λ₁")
+plt.show()"""),
+        ("md", "**A periodic orbit** by shooting, its monodromy matrix by forward-mode AD "
+               "through the event-located flow (no saltation term: the field is continuous), "
+               "and the Floquet multipliers. Below the gap it is the linear oscillator's: "
+               "multipliers $e^{(-\\zeta \\pm i\\sqrt{1-\\zeta^2})T}$."),
+        ("code", """for nu in (1.8, 1.0):
+    m = Bilinear(**P, nu=nu)
+    guess = gj.poincare(m, np.zeros(2), 100, 1).ys[0]
+    orbit = gj.find_periodic_orbit(m, guess)
+    Tn = 2 * np.pi / nu
+    mu = np.exp((-P["zeta"] + 1j * np.sqrt(1 - P["zeta"] ** 2)) * Tn)
+    print(f"nu = {nu}: y0 = {np.asarray(orbit.y0)}, multipliers {np.asarray(orbit.multipliers)}"
+          f" (linear oscillator: {mu:.6f} and conjugate); det M / exp(-2 zeta T) = "
+          f"{np.linalg.det(np.asarray(orbit.monodromy)) / np.exp(-2 * P['zeta'] * Tn):.9f}")"""),
+FIT_AND_CONTINUATION
 }
 
 

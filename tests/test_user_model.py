@@ -253,6 +253,26 @@ def test_sweep_with_lyapunov_and_classification_on_the_lane_engine():
     assert np.all(res.exponents[:, 0] < 0)
 
 
+# -- fitting ------------------------------------------------------------------------------------
+
+
+def test_fit_recovers_the_parameters_of_a_closed_form_record():
+    # 61 noise-free samples of x over 3 periods of the period-1 response at nu = 1 (two
+    # switches a period), computed by the closed form; zeta, alpha and the initial state are
+    # fitted from a guess 40 % and 12 % off.
+    nu = 1.0
+    T = 2 * np.pi / nu
+    y_true = ref.bilinear_flow(*args(nu), [0.0, 0.0], [0.0, 100 * T])[-1]
+    ts = np.linspace(0.0, 3 * T, 61)
+    x = ref.bilinear_flow(*args(nu), y_true, ts)[:, 0]
+    result = gj.fit(model_at(nu, zeta=0.07, alpha=3.5), ts, x, ("zeta", "alpha"), rtol=1e-11,
+                    atol=1e-11, tol=1e-10)
+    assert result.converged
+    np.testing.assert_allclose([result.params["zeta"], result.params["alpha"]],
+                               [P["zeta"], P["alpha"]], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(result.y0, y_true, rtol=0, atol=1e-8)
+
+
 def test_the_documented_class_is_this_one():
     # docs/user_models.md's code block runs as written and defines the same model.
     path = os.path.join(os.path.dirname(__file__), os.pardir, "docs", "user_models.md")

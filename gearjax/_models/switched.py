@@ -58,7 +58,9 @@ class SwitchedModel(AbstractPiecewiseModel):
 
     - the parameters as fields (numbers become float JAX arrays, so that every field can be
       swept, continued, fitted and differentiated; use `eqx.field(static=True)` for flags
-      and sizes), among them the forcing frequency `nu`;
+      and sizes), among them the forcing frequency `nu`; the dataclass constructor does the
+      conversion (a class with its own `__init__` assigns arrays itself, e.g. with
+      `jnp.asarray(value, float)`);
     - `n_state`: the state dimension (a class attribute, e.g. `n_state = 2`);
     - `switching_surfaces(t, y)`: the $S$ values $h_j(t, y)$ for one state `y` `(n_state,)`,
       an array `(S,)`;
