@@ -256,14 +256,14 @@ import jax.numpy as jnp"""),
 
     @property
     def switching_names(self):
-        return ("stop",)
+        return ("clearance",)
 
     def switching_surfaces(self, t, y):
-        return jnp.stack([y[0] - self.gap])          # > 0 while the stop is engaged
+        return jnp.stack([self.gap - y[0]])          # the clearance, > 0 while free
 
     def region_vector_field(self, t, y, side, piece, t_period):
         x, v = y[0], y[1]
-        k = jnp.where(side[0] > 0, self.alpha, 0.0)  # the stop's stiffness, where engaged
+        k = jnp.where(side[0] < 0, self.alpha, 0.0)  # the stop's stiffness, where engaged
         a = self.F * jnp.cos(self.nu * t) - 2 * self.zeta * v - x - k * (x - self.gap)
         return jnp.stack([v, a])
 
@@ -286,7 +286,7 @@ print("jumps on the stop:", gj.check_continuity(model, np.linspace(0, 6, 4),
 
 
 def linear_amplitude(nu, zeta=P["zeta"], F=P["F"]):
-    \"\"\"|A| of the free side's steady state x = Re(A e^{i nu t}): it grazes the stop at |A| = g.\"\"\"
+    \"\"\"|A| of the free steady state x = Re(A e^{i nu t}); it grazes the stop at |A| = g.\"\"\"
     return np.abs(F / (1 - nu**2 + 2j * zeta * nu))"""),
         ("md", "**A trajectory.** Near resonance the response reaches beyond the gap every "
                "period; each switch is located as an event and the integration restarts there "
@@ -333,7 +333,62 @@ plt.show()"""),
     print(f"nu = {nu}: y0 = {np.asarray(orbit.y0)}, multipliers {np.asarray(orbit.multipliers)}"
           f" (linear oscillator: {mu:.6f} and conjugate); det M / exp(-2 zeta T) = "
           f"{np.linalg.det(np.asarray(orbit.monodromy)) / np.exp(-2 * P['zeta'] * Tn):.9f}")"""),
-FIT_AND_CONTINUATION
+        ("md", "**Continuation** of the free orbit in ν up to the stop: the grazing (the "
+               "orbit's minimum clearance $g - \\max x$ passes through zero) is located by a "
+               "Newton solve on the grazing system and compared with the closed form "
+               "$|A(\\nu)| = g$; a period doubling follows it closely (the multipliers move "
+               "like $\\sqrt{\\nu - \\nu_g}$ past a grazing of a continuous piecewise-linear "
+               "system)."),
+        ("code", """from scipy.optimize import brentq
+
+nu_graze = brentq(lambda nu: linear_amplitude(nu) - P["gap"], 0.6, 0.8, xtol=1e-15)
+m0 = Bilinear(**P, nu=0.66)
+orbit0 = gj.find_periodic_orbit(m0, gj.poincare(m0, np.zeros(2), 100, 1).ys[0])
+branch = gj.continuation(m0, "nu", orbit0, (0.66, 0.76), step=0.005,
+                         max_steps=30 if SMALL else 80)
+for b in branch.bifurcations:
+    print(b)
+graze = next(b for b in branch.bifurcations if "grazing" in b.kind)
+print(f"grazing at nu = {graze.param_value:.10f}; closed form {nu_graze:.10f}")
+ax = gj.plot_branch(branch)
+ax.axhline(P["gap"], color="k", ls="--", lw=0.8)
+plt.show()"""),
+        ("md", "**The grazing curve** in the plane (ν, g): where the free orbit just touches the "
+               "stop, continued by `gj.bifurcation_curve`, against $g = |A(\\nu)|$."),
+        ("code", """index = branch.bifurcations.index(graze)
+curve = gj.bifurcation_curve(branch, index, "gap", bounds=(0.8, 1.3), branch_bounds=(0.5, 1.0),
+                             step=0.02, max_steps=20 if SMALL else 60)
+nu_c, gap_c = curve.values["nu"], curve.values["gap"]
+print(f"{len(nu_c)} points; max |g - |A(nu)|| = "
+      f"{np.max(np.abs(gap_c - linear_amplitude(nu_c))):.2e}")
+fig, ax = plt.subplots(figsize=(6, 4))
+grid_nu = np.linspace(0.5, 1.0, 200)
+ax.plot(grid_nu, linear_amplitude(grid_nu), "k-", lw=0.8, label="|A(ν)| (closed form)")
+ax.plot(nu_c, gap_c, "C1o", ms=3, label="bifurcation_curve")
+ax.set(xlabel="ν", ylabel="gap g", ylim=(0.7, 1.4)); ax.legend()
+plt.show()"""),
+        ("md", "**Fitting** $\\zeta$ and $\\alpha$ (and the initial state) to a noisy record of "
+               "$x$ over three periods of the response at ν = 1, made by Dopri8 at 1e-11 (not "
+               "the fit's integrator), from a guess 60 % and 25 % off."),
+        ("code", """m1 = Bilinear(**P, nu=1.0)
+y_on = gj.poincare(m1, np.zeros(2), 100, 1).ys[0]          # on the attractor
+ts = np.linspace(0.0, 3 * float(m1.period), 61 if SMALL else 121)
+clean = gj.simulate(m1, y_on, ts[-1], ts=ts, solver=diffrax.Dopri8(), rtol=1e-11,
+                    atol=1e-11).ys[:, 0]
+sigma = 0.01
+record = np.asarray(clean) + sigma * np.random.default_rng(0).standard_normal(ts.size)
+result = gj.fit(Bilinear(**(P | dict(zeta=0.08, alpha=3.0)), nu=1.0), ts, record,
+                ("zeta", "alpha"), sigma=sigma)
+for name in result.names:
+    print(f"{name}: true {P[name]}, fit {result.params[name]:.4f} ± {result.stderr[name]:.4f}")
+assert result.converged
+fig, ax = plt.subplots(figsize=(9, 3))
+ax.plot(ts, record, ".", color="0.5", ms=4, label="record")
+ax.plot(result.ts, result.te_fit, "C0", label="fit")
+ax.axhline(P["gap"], color="k", ls="--", lw=0.8)
+ax.set(xlabel="t", ylabel="x"); ax.legend()
+plt.show()"""),
+    ],
 }
 
 

@@ -32,14 +32,14 @@ __all__ = ["bilinear_flow", "period_map", "period_map_jacobian", "linear_steady_
 
 def initial_side(x, v, t, zeta, gap, F, nu):
     """+1 (engaged, ``x >= g``) or -1 (free): on the stop the velocity decides, at rest on it the
-    acceleration (the same on both sides there), +1 on a tie."""
+    acceleration (the same on both sides there); free on a tie (zero acceleration)."""
     band = 1e-9 * (1.0 + max(abs(x), abs(v)))
     if abs(x - gap) > band:
         return 1 if x > gap else -1
     if abs(v) > band:
         return 1 if v > 0 else -1
     a = F * math.cos(nu * t) - 2 * zeta * v - x
-    return -1 if a < 0 else 1
+    return 1 if a > 0 else -1
 
 
 def bilinear_flow(zeta, alpha, gap, F, nu, y0, ts, t0=0.0, grid_step=0.02,

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import reference_bilinear as ref
+from scipy.optimize import brentq
 
 import gearjax as gj
 
@@ -37,14 +38,14 @@ class Bilinear(gj.SwitchedModel):
 
     @property
     def switching_names(self):
-        return ("stop",)
+        return ("clearance",)
 
     def switching_surfaces(self, t, y):
-        return jnp.stack([y[0] - self.gap])          # > 0 while the stop is engaged
+        return jnp.stack([self.gap - y[0]])          # the clearance, > 0 while free
 
     def region_vector_field(self, t, y, side, piece, t_period):
         x, v = y[0], y[1]
-        k = jnp.where(side[0] > 0, self.alpha, 0.0)  # the stop's stiffness, where engaged
+        k = jnp.where(side[0] < 0, self.alpha, 0.0)  # the stop's stiffness, where engaged
         a = self.F * jnp.cos(self.nu * t) - 2 * self.zeta * v - x - k * (x - self.gap)
         return jnp.stack([v, a])
 
@@ -78,38 +79,42 @@ def test_numbers_become_float_arrays_and_the_interface_follows():
     m = model_at(1.0)
     assert all(isinstance(getattr(m, f), jax.Array) and getattr(m, f).dtype == jnp.float64
                for f in ("zeta", "alpha", "gap", "F", "nu"))
-    assert m.n_state == 2 and m.n_events == 1 and m.switching_names == ("stop",)
+    assert m.n_state == 2 and m.n_events == 1 and m.switching_names == ("clearance",)
     assert m.smoothing is None and m.exact
     np.testing.assert_array_equal(m.piece_offsets(), [0.0, 2 * np.pi])
     y = jnp.array([1.5, 0.3])
-    # The mode is the side vector; the event condition is positive inside it and flips.
+    # The mode is the side vector (-1: the clearance is closed, the stop engaged); the event
+    # condition is positive inside it, and a crossing flips it.
     mode = m.initial_mode(0.0, y)
-    assert mode.dtype == jnp.int32 and mode.tolist() == [1]
+    assert mode.dtype == jnp.int32 and mode.tolist() == [-1]
     np.testing.assert_allclose(m.event_conditions(0.0, y, mode, 0, 0.0), [0.5])
-    assert m.next_mode(mode, jnp.array([True])).tolist() == [-1]
-    assert m.next_mode(mode, jnp.array([False])).tolist() == [1]
+    assert m.next_mode(mode, jnp.array([True])).tolist() == [1]
+    assert m.next_mode(mode, jnp.array([False])).tolist() == [-1]
     # By value, broadcast over times and states (the field of the side each state is on).
     ys = jnp.array([[0.5, 0.2], [1.5, -0.1]])
     ts = jnp.array([0.0, 1.0])
     f = m.vector_field(ts, ys)
     expect = [[0.2, 0.5 - 0.02 - 0.5], [-0.1, 0.5 * np.cos(1.0) + 0.01 - 1.5 - 4.0 * 0.5]]
     np.testing.assert_allclose(f, expect, rtol=1e-15, atol=1e-15)
-    np.testing.assert_allclose(m.switching_functions(ts, ys), [[-0.5], [0.5]])
+    np.testing.assert_allclose(m.switching_functions(ts, ys), [[0.5], [-0.5]])
 
 
 def test_initial_side_on_the_stop_follows_the_flow():
     m = model_at(1.0)
     on = m.gap
-    # Moving into the stop, or away from it; at rest, the acceleration decides.
-    assert m.initial_mode(0.0, jnp.stack([on, 0.1])).tolist() == [1]
-    assert m.initial_mode(0.0, jnp.stack([on, -0.1])).tolist() == [-1]
+    # Moving into the stop (-1, engaged), or away from it (+1, free); at rest the acceleration
+    # decides.
+    assert m.initial_mode(0.0, jnp.stack([on, 0.1])).tolist() == [-1]
+    assert m.initial_mode(0.0, jnp.stack([on, -0.1])).tolist() == [1]
     # At rest at t = 0: a = F - g = -0.5 < 0, back off the stop; with F = 2, a = 1 > 0, into it.
-    assert m.initial_mode(0.0, jnp.stack([on, 0.0])).tolist() == [-1]
-    assert model_at(1.0, F=2.0).initial_mode(0.0, jnp.stack([on, 0.0])).tolist() == [1]
+    assert m.initial_mode(0.0, jnp.stack([on, 0.0])).tolist() == [1]
+    assert model_at(1.0, F=2.0).initial_mode(0.0, jnp.stack([on, 0.0])).tolist() == [-1]
     for x, v, t, F in [(1.0, 0.1, 0.0, 0.5), (1.0, -0.1, 0.0, 0.5), (1.0, 0.0, 0.0, 0.5),
-                       (1.0, 0.0, 0.0, 2.0), (1.0 + 1e-3, -5.0, 0.3, 0.5)]:
+                       (1.0, 0.0, 0.0, 2.0), (1.0, 0.0, np.pi / 2, 1.0),
+                       (1.0 + 1e-3, -5.0, 0.3, 0.5)]:
         mode = model_at(1.0, F=F).initial_mode(t, jnp.array([x, v]))
-        assert mode.tolist() == [ref.initial_side(x, v, t, P["zeta"], 1.0, F, 1.0)]
+        engaged = ref.initial_side(x, v, t, P["zeta"], 1.0, F, 1.0) > 0
+        assert mode.tolist() == [-1 if engaged else 1]
 
 
 def test_bad_parameters_and_bad_shapes_are_refused():
@@ -124,7 +129,7 @@ def test_bad_parameters_and_bad_shapes_are_refused():
 
     class Scalar(Bilinear):
         def switching_surfaces(self, t, y):
-            return y[0] - self.gap                   # a scalar, not an array (S,)
+            return self.gap - y[0]                   # a scalar, not an array (S,)
 
     with pytest.raises(ValueError, match=r"switching_surfaces\(t, y\) has shape \(\)"):
         Scalar(**P, nu=1.0)
@@ -150,9 +155,9 @@ def test_check_continuity_passes_the_bilinear_field_and_catches_a_jump():
         # A stop that pushes with a preload as soon as it engages: the force jumps by 0.2.
         def region_vector_field(self, t, y, side, piece, t_period):
             f = super().region_vector_field(t, y, side, piece, t_period)
-            return f - jnp.where(side[0] > 0, jnp.stack([0.0, 0.2]), 0.0)
+            return f - jnp.where(side[0] < 0, jnp.stack([0.0, 0.2]), 0.0)
 
-    with pytest.raises(ValueError, match="jumps by 0.2 across surface 'stop'"):
+    with pytest.raises(ValueError, match="jumps by 0.2 across surface 'clearance'"):
         gj.check_continuity(Preloaded(**P, nu=1.0), ts, ys)
     with pytest.raises(ValueError, match="no point"):
         gj.check_continuity(m, 0.0, jnp.array([0.3, 0.0]))
@@ -253,6 +258,67 @@ def test_sweep_with_lyapunov_and_classification_on_the_lane_engine():
     assert np.all(res.exponents[:, 0] < 0)
 
 
+
+# -- continuation and the grazing curve ----------------------------------------------------------
+
+CONT = dict(rtol=1e-11, atol=1e-11, newton_tol=1e-10)
+# Where the free response's amplitude |A(nu)| reaches the gap g = 1 (the closed form).
+NU_GRAZE = brentq(lambda nu: ref.grazing_gap(P["zeta"], P["F"], nu) - P["gap"], 0.69, 0.73,
+                  xtol=1e-15)
+
+
+@pytest.fixture(scope="module")
+def branch():
+    # From the linear orbit at nu = 0.69 up through the grazing (nu = 0.71069) and the period
+    # doubling that follows it.
+    nu0 = 0.69
+    y_ss = ref.linear_steady_state(P["zeta"], P["F"], nu0, 0.0)
+    orbit = gj.find_periodic_orbit(model_at(nu0), jnp.asarray(y_ss), **CONT)
+    return gj.continuation(model_at(nu0), "nu", orbit, (nu0, 0.73), step=0.005, max_steps=40,
+                           progress=False, **CONT)
+
+
+# Continuation with its grazing and period-doubling location compiles a few solves (~1-2 min on
+# 2 cores): in the slow suite, like the other continuation tests.
+@pytest.mark.slow
+def test_continuation_locates_the_grazing_and_the_period_doubling(branch):
+    # Below the grazing the branch is the linear oscillator's orbit.
+    below = branch.params < NU_GRAZE - 1e-6
+    assert below.sum() >= 3
+    np.testing.assert_allclose(
+        branch.states[below], ref.linear_steady_state(P["zeta"], P["F"], branch.params[below],
+                                                      0.0), rtol=0, atol=1e-8)
+    grazings = [b for b in branch.bifurcations if "grazing" in b.kind]
+    assert len(grazings) == 1 and "clearance" in grazings[0].kind
+    graze = grazings[0]
+    np.testing.assert_allclose(graze.param_value, NU_GRAZE, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(graze.y, ref.linear_steady_state(P["zeta"], P["F"], NU_GRAZE, 0.0),
+                               rtol=0, atol=1e-7)
+    # The period doubling just past it: the reference's monodromy there has a multiplier -1.
+    pds = [b for b in branch.bifurcations if b.kind == "period_doubling"]
+    assert len(pds) == 1 and NU_GRAZE < pds[0].param_value < 0.72
+    mu = np.linalg.eigvals(ref.period_map_jacobian(*args(pds[0].param_value), pds[0].y))
+    assert np.min(np.abs(mu + 1)) < 1e-6
+
+
+@pytest.mark.slow
+def test_the_grazing_curve_in_nu_and_gap_is_the_linear_amplitude(branch):
+    # The grazing of the free orbit, continued in (nu, g): g = |A(nu)| = F / |1 - nu^2 + 2 i
+    # zeta nu|, the closed form of the linear steady state's amplitude (its mean is 0).
+    index = next(i for i, b in enumerate(branch.bifurcations) if "grazing" in b.kind)
+    curve = gj.bifurcation_curve(branch, index, "gap", bounds=(0.8, 1.3),
+                                 branch_bounds=(0.5, 1.0), step=0.02, max_steps=60,
+                                 progress=False)
+    nu, gap = curve.values["nu"], curve.values["gap"]
+    assert len(nu) >= 10 and np.ptp(gap) > 0.2
+    np.testing.assert_allclose(gap, ref.grazing_gap(P["zeta"], P["F"], nu), rtol=0, atol=1e-7)
+    # It touches where the steady state is at its maximum x = g (v = 0 there).
+    t_star = curve.grazing_times
+    touch = ref.linear_steady_state(P["zeta"], P["F"], nu, t_star)
+    np.testing.assert_allclose(touch[:, 0], gap, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(touch[:, 1], 0.0, rtol=0, atol=1e-6)
+
+
 # -- fitting ------------------------------------------------------------------------------------
 
 
@@ -282,7 +348,7 @@ def test_the_documented_class_is_this_one():
     space = {}
     exec(compile(blocks[0], "user_models.md", "exec"), space)
     doc = space["model"]
-    assert type(doc).__name__ == "Bilinear" and doc.switching_names == ("stop",)
+    assert type(doc).__name__ == "Bilinear" and doc.switching_names == ("clearance",)
     ts = jnp.linspace(0.0, 5.0, 6)
     ys = jnp.stack([jnp.linspace(0.0, 2.0, 6), jnp.linspace(1.0, -1.0, 6)], axis=-1)
     mine = model_at(1.0)
