@@ -324,15 +324,17 @@ plt.show()"""),
                "through the event-located flow (no saltation term: the field is continuous), "
                "and the Floquet multipliers. Below the gap it is the linear oscillator's: "
                "multipliers $e^{(-\\zeta \\pm i\\sqrt{1-\\zeta^2})T}$."),
-        ("code", """for nu in (1.8, 1.0):
+        ("code", """for nu in (1.8, 1.0):   # below the gap, then through the stop twice a period
     m = Bilinear(**P, nu=nu)
     guess = gj.poincare(m, np.zeros(2), 100, 1).ys[0]
     orbit = gj.find_periodic_orbit(m, guess)
     Tn = 2 * np.pi / nu
-    mu = np.exp((-P["zeta"] + 1j * np.sqrt(1 - P["zeta"] ** 2)) * Tn)
-    print(f"nu = {nu}: y0 = {np.asarray(orbit.y0)}, multipliers {np.asarray(orbit.multipliers)}"
-          f" (linear oscillator: {mu:.6f} and conjugate); det M / exp(-2 zeta T) = "
-          f"{np.linalg.det(np.asarray(orbit.monodromy)) / np.exp(-2 * P['zeta'] * Tn):.9f}")"""),
+    print(f"nu = {nu}: y0 = {np.asarray(orbit.y0)}, multipliers {np.asarray(orbit.multipliers)}, "
+          f"stable {bool(orbit.stable)}; det M / exp(-2 zeta T) = "
+          f"{np.linalg.det(np.asarray(orbit.monodromy)) / np.exp(-2 * P['zeta'] * Tn):.9f}")
+    if nu == 1.8:
+        mu = np.exp((-P["zeta"] + 1j * np.sqrt(1 - P["zeta"] ** 2)) * Tn)
+        print(f"   the linear oscillator's multipliers: {mu:.8f} and its conjugate")"""),
         ("md", "**Continuation** of the free orbit in ν up to the stop: the grazing (the "
                "orbit's minimum clearance $g - \\max x$ passes through zero) is located by a "
                "Newton solve on the grazing system and compared with the closed form "
@@ -344,7 +346,7 @@ plt.show()"""),
 nu_graze = brentq(lambda nu: linear_amplitude(nu) - P["gap"], 0.6, 0.8, xtol=1e-15)
 m0 = Bilinear(**P, nu=0.66)
 orbit0 = gj.find_periodic_orbit(m0, gj.poincare(m0, np.zeros(2), 100, 1).ys[0])
-branch = gj.continuation(m0, "nu", orbit0, (0.66, 0.76), step=0.005,
+branch = gj.continuation(m0, "nu", orbit0, (0.66, 0.76), step=0.004, max_step=0.004,
                          max_steps=30 if SMALL else 80)
 for b in branch.bifurcations:
     print(b)
@@ -380,7 +382,11 @@ record = np.asarray(clean) + sigma * np.random.default_rng(0).standard_normal(ts
 result = gj.fit(Bilinear(**(P | dict(zeta=0.08, alpha=3.0)), nu=1.0), ts, record,
                 ("zeta", "alpha"), sigma=sigma)
 for name in result.names:
-    print(f"{name}: true {P[name]}, fit {result.params[name]:.4f} ± {result.stderr[name]:.4f}")
+    z = (result.params[name] - P[name]) / result.stderr[name]
+    print(f"{name}: true {P[name]}, fit {result.params[name]:.4f} ± {result.stderr[name]:.4f} "
+          f"((fit - true) / stderr = {z:.2f})")
+    assert abs(z) < 4, name   # recovered within a few standard errors
+print(f"chi2/dof = {result.sigma2:.2f}")
 assert result.converged
 fig, ax = plt.subplots(figsize=(9, 3))
 ax.plot(ts, record, ".", color="0.5", ms=4, label="record")
