@@ -72,6 +72,7 @@ nav:
       - The paper's claims: paper_claims.md
       - Realistic gears: realistic_gears.md
       - Gears on flexible bearings: bearing_model.md
+      - Bearing clearances and chaos: bearing_regime_map.md
   - Notebooks:
       - Orbits and continuation: notebooks/orbits_and_continuation.ipynb
       - From a gear pair: notebooks/gear_pair_to_model.ipynb

@@ -248,6 +248,10 @@ def write_md(s, args, path):
         "",
         "![bifurcation diagrams](bearing_bifurcation.png)",
         "",
+        "(The bifurcation diagrams draw x, the rotation coordinate: x = δ − u_p + u_g holds the "
+        "bearings' static offsets, B0/κ + c each, so the diagrams of larger clearances sit "
+        "higher.)",
+        "",
         "| clearance c | chaotic | periodic | regime as the Sato model's at the same ν | "
         "max λ1 |",
         "|---:|---:|---:|---:|---:|",

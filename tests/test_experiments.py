@@ -1,4 +1,5 @@
-"""The experiments that write docs/paper_claims.md and docs/realistic_gears.md, at a tiny size.
+"""The experiments that write docs/paper_claims.md, docs/realistic_gears.md and
+docs/bearing_regime_map.md, at a tiny size.
 
 Marked slow (each compiles several sweeps); `.ci/run` runs them after the default suite. The
 measures of experiments/bifurcation_curves.py (docs/bifurcation_curves.md) are checked on a
@@ -104,3 +105,27 @@ def test_bifurcation_curves_measures_on_a_synthetic_map():
     m = bc.measures(curves + [_Line("period_doubling", [1.0, 3.0], [1.06, 3.06])], nus, Bs,
                     code, period, above)
     assert m["period_doubling"][1]["pairs"] == 4
+
+
+@pytest.mark.slow  # compiles four sweeps with tangents (one a 6-state model); ~2 min
+def test_bearing_regime_map_writes_its_measures(tmp_path):
+    exp = _load("bearing_regime_map")
+    exp.main(["--n-nu", "3", "--n-c", "2", "--c-max", "1.0", "--transient", "5",
+              "--periods", "8", "--out", str(tmp_path)])
+    data = json.loads((tmp_path / "bearing_regime_map.json").read_text())
+    assert data["members"] == 6 and data["failed"] == 0
+    assert [r["clearance"] for r in data["rows"]] == [0.0, 1.0]
+    assert len(data["regimes"]) == 6 and len(data["sato"]["regimes"]) == 3
+    # The six exponents of every member sum to the damping trace (docs/models.md §3), which is
+    # -2 zeta - 2 (zeta_b + zeta) / mu twice at the script's bearings.
+    assert data["damping_trace"] == pytest.approx(-2 * 0.08 - 4 * (0.05 + 0.08))
+    assert data["lyapunov_sum_max_error"] < 1e-6
+    text = (tmp_path / "bearing_regime_map.md").read_text()
+    assert "What the bearing clearances change, measured" in text
+    assert f"{data['sato']['chaotic']} of 3 values of ν" in text
+    for name in ("bearing_regime_map.png", "bearing_bifurcation.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    # The text can be rewritten from the JSON alone.
+    (tmp_path / "bearing_regime_map.md").unlink()
+    exp.main(["--md-only", "--out", str(tmp_path)])
+    assert (tmp_path / "bearing_regime_map.md").read_text() == text

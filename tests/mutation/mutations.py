@@ -137,4 +137,30 @@ MUTATIONS = (
         "the single-contact pair stiffness 1 % high",
         first=("tests/test_muller.py",),
     ),
+    Mutation(
+        "bearing-deflection-sign",
+        "gearjax/_models/bearing.py",
+        # The gear's centre entering the mesh deflection with the wrong sign (delta = x + u_p +
+        # u_g): the pinion and gear bearings then push the mesh the same way.
+        (("return (y[..., 0] + y[..., 2] - y[..., 4], y[..., 1] + y[..., 3] - y[..., 5])",
+          "return (y[..., 0] + y[..., 2] + y[..., 4], y[..., 1] + y[..., 3] + y[..., 5])"),),
+        "the gear bearing's displacement entering the mesh deflection with the wrong sign",
+        first=("tests/test_bearing.py",),
+    ),
+    Mutation(
+        "bearing-damping-1pct",
+        "gearjax/_models/bearing.py",
+        (("ap = (-2 * self.zeta_p * vp - self.kappa_p * g_p - w) / self.mu_p",
+          "ap = (-2.02 * self.zeta_p * vp - self.kappa_p * g_p - w) / self.mu_p"),),
+        "the pinion bearing's damping 1 % high",
+        first=("tests/test_bearing.py",),
+    ),
+    Mutation(
+        "bearing-clearance-boundary",
+        "gearjax/_models/bearing.py",
+        (("(y[..., 2] - self.eta_p, 2 * self.eta_p)",
+          "(y[..., 2] - 1.01 * self.eta_p, 2.02 * self.eta_p)"),),
+        "the pinion bearing's contact at 1.01 times its clearance (exact dynamics)",
+        first=("tests/test_bearing.py",),
+    ),
 )
