@@ -16,7 +16,8 @@ classify=True)`, lane engine, Tsit5 at rtol = atol = 1e-9). The same nu line of 
 bearings (kappa = 100, no clearance), which should mostly agree with it.
 
 Writes docs/bearing_regime_map.png (the regime map and the largest exponent over (nu, c), with
-the Sato line above), docs/bearing_bifurcation.png (the Poincare points against nu), docs/bearing_regime_map.json (every member's regime, period and lambda_1)
+the Sato line above), docs/bearing_bifurcation.png (the Poincare points against nu),
+docs/bearing_regime_map.json (every member's regime, period and lambda_1)
 and docs/bearing_regime_map.md (the measured fractions).
 """
 
