@@ -35,6 +35,7 @@ import jax.numpy as jnp
 from .. import _contact, _stiffness
 from .._custom_types import Array, Float
 from ._base import AbstractPiecewiseModel, as_float_array, check_fields, common_checks
+from .sato import set_mesh_fields, stiffness_checks
 
 BACK, INSIDE, DRIVE = _contact.BACK, _contact.SEPARATED, _contact.DRIVE
 
@@ -123,24 +124,7 @@ class GearBearingModel(AbstractPiecewiseModel):
     def __init__(self, zeta, nu, B, B0, eta, theta=0.0, stiffness="trapezoidal",
                  contact_ratio=1.5, *, mu_p=1.0, mu_g=1.0, kappa_p=5.0, kappa_g=5.0,
                  zeta_p=0.05, zeta_g=0.05, eta_p=0.0, eta_g=0.0, smoothing=None):
-        self.zeta = as_float_array(zeta, "zeta")
-        self.nu = as_float_array(nu, "nu")
-        self.B = as_float_array(B, "B")
-        self.B0 = as_float_array(B0, "B0")
-        self.eta = as_float_array(eta, "eta")
-        self.theta = as_float_array(theta, "theta")
-        self.contact_ratio = as_float_array(contact_ratio, "contact_ratio")
-        if isinstance(stiffness, str):
-            if stiffness not in _stiffness.LAWS[:3]:
-                raise ValueError(
-                    f"stiffness = {stiffness!r} is not a known law; allowed: 'trapezoidal', "
-                    "'rectangular', 'sinusoidal', or a positive number (constant stiffness)"
-                )
-            self.stiffness = stiffness
-            self.k0 = jnp.ones_like(self.nu)
-        else:
-            self.stiffness = "constant"
-            self.k0 = as_float_array(stiffness, "stiffness", field="k0")
+        set_mesh_fields(self, zeta, nu, B, B0, eta, theta, stiffness, contact_ratio, smoothing)
         self.mu_p = as_float_array(mu_p, "mu_p")
         self.mu_g = as_float_array(mu_g, "mu_g")
         self.kappa_p = as_float_array(kappa_p, "kappa_p")
@@ -149,7 +133,6 @@ class GearBearingModel(AbstractPiecewiseModel):
         self.zeta_g = as_float_array(zeta_g, "zeta_g")
         self.eta_p = as_float_array(eta_p, "eta_p")
         self.eta_g = as_float_array(eta_g, "eta_g")
-        self.smoothing = None if smoothing is None else as_float_array(smoothing, "smoothing")
 
     def check(self) -> "GearBearingModel":
         """Check every parameter against its allowed range; returns the model.
@@ -158,11 +141,7 @@ class GearBearingModel(AbstractPiecewiseModel):
         `AbstractPiecewiseModel.check`): a model changed with `eqx.tree_at` is refused with the
         constructor's message. Traced fields are checked at run time (`equinox.error_if`).
         """
-        extra = []
-        if self.stiffness == "constant":
-            extra.append(("k0", "stiffness", dict(
-                low=0.0, low_open=True, allowed="a positive constant, or one of 'trapezoidal', "
-                "'rectangular', 'sinusoidal'")))
+        extra = stiffness_checks(self)
         for name in ("mu_p", "mu_g", "kappa_p", "kappa_g"):
             extra.append((name, name, dict(low=0.0, low_open=True, allowed=f"{name} > 0")))
         for name in ("zeta_p", "zeta_g", "eta_p", "eta_g"):

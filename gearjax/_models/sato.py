@@ -8,6 +8,40 @@ from .._custom_types import Array, Float
 from ._base import AbstractGearModel, as_float_array, check_fields, common_checks
 
 
+def set_mesh_fields(model, zeta, nu, B, B0, eta, theta, stiffness, contact_ratio, smoothing):
+    """Set the single mesh's fields of `model` (called from its `__init__`): the parameters of
+    `SatoModel`, shared by `GearBearingModel`. A string `stiffness` names a law, a number is
+    the constant stiffness `k0`."""
+    model.zeta = as_float_array(zeta, "zeta")
+    model.nu = as_float_array(nu, "nu")
+    model.B = as_float_array(B, "B")
+    model.B0 = as_float_array(B0, "B0")
+    model.eta = as_float_array(eta, "eta")
+    model.theta = as_float_array(theta, "theta")
+    model.contact_ratio = as_float_array(contact_ratio, "contact_ratio")
+    if isinstance(stiffness, str):
+        if stiffness not in _stiffness.LAWS[:3]:
+            raise ValueError(
+                f"stiffness = {stiffness!r} is not a known law; allowed: 'trapezoidal', "
+                "'rectangular', 'sinusoidal', or a positive number (constant stiffness)"
+            )
+        model.stiffness = stiffness
+        model.k0 = jnp.ones_like(model.nu)
+    else:
+        model.stiffness = "constant"
+        model.k0 = as_float_array(stiffness, "stiffness", field="k0")
+    model.smoothing = None if smoothing is None else as_float_array(smoothing, "smoothing")
+
+
+def stiffness_checks(model) -> list:
+    """The range check of a constant stiffness `k0` (none for a named law), for `check`."""
+    if model.stiffness != "constant":
+        return []
+    return [("k0", "stiffness", dict(
+        low=0.0, low_open=True, allowed="a positive constant, or one of 'trapezoidal', "
+        "'rectangular', 'sinusoidal'"))]
+
+
 class SatoModel(AbstractGearModel):
     r"""Single gear mesh with time-varying stiffness and dead-zone backlash.
 
@@ -53,25 +87,7 @@ class SatoModel(AbstractGearModel):
 
     def __init__(self, zeta, nu, B, B0, eta, theta=0.0, stiffness="trapezoidal",
                  contact_ratio=1.5, smoothing=None):
-        self.zeta = as_float_array(zeta, "zeta")
-        self.nu = as_float_array(nu, "nu")
-        self.B = as_float_array(B, "B")
-        self.B0 = as_float_array(B0, "B0")
-        self.eta = as_float_array(eta, "eta")
-        self.theta = as_float_array(theta, "theta")
-        self.contact_ratio = as_float_array(contact_ratio, "contact_ratio")
-        if isinstance(stiffness, str):
-            if stiffness not in _stiffness.LAWS[:3]:
-                raise ValueError(
-                    f"stiffness = {stiffness!r} is not a known law; allowed: 'trapezoidal', "
-                    "'rectangular', 'sinusoidal', or a positive number (constant stiffness)"
-                )
-            self.stiffness = stiffness
-            self.k0 = jnp.ones_like(self.nu)
-        else:
-            self.stiffness = "constant"
-            self.k0 = as_float_array(stiffness, "stiffness", field="k0")
-        self.smoothing = None if smoothing is None else as_float_array(smoothing, "smoothing")
+        set_mesh_fields(self, zeta, nu, B, B0, eta, theta, stiffness, contact_ratio, smoothing)
 
     def check(self) -> "SatoModel":
         """Check every parameter against its allowed range; returns the model.
@@ -80,13 +96,7 @@ class SatoModel(AbstractGearModel):
         `AbstractGearModel.check`): a model changed with `eqx.tree_at` is refused with the
         constructor's message. Traced fields are checked at run time (`equinox.error_if`).
         """
-        extra = []
-        if self.stiffness == "constant":
-            extra.append(("k0", "stiffness", dict(
-                low=0.0, low_open=True, allowed="a positive constant, or one of 'trapezoidal', "
-                "'rectangular', 'sinusoidal'")))
-        checks = common_checks(self, extra)
-        return check_fields(self, checks)
+        return check_fields(self, common_checks(self, stiffness_checks(self)))
 
     # -- mesh stiffness -------------------------------------------------------------------
 

@@ -28,8 +28,9 @@ MUTATIONS = (
     Mutation(
         "sato-zeta-stored-1pct",
         "gearjax/_models/sato.py",
-        (('self.zeta = as_float_array(zeta, "zeta")',
-          'self.zeta = as_float_array(zeta, "zeta") * 1.01'),),
+        # (In the one-mesh constructor that SatoModel and GearBearingModel share.)
+        (('model.zeta = as_float_array(zeta, "zeta")',
+          'model.zeta = as_float_array(zeta, "zeta") * 1.01'),),
         "a stored parameter scaled by 1 % (the review's example)",
     ),
     Mutation(
