@@ -175,6 +175,8 @@ def test_transient_window_rule():
 # known answers from integrations
 
 
+# Slow: ~45 s quiet; the default run keeps test_periods_found_and_smallest and the sweeps' classify
+@pytest.mark.slow
 def test_run_that_settles_late_is_transient_not_quasiperiodic():
     """The paper's Fig. 3 set (rectangular stiffness, ζ = 0.02, η = 7) from the zero state,
     800 mesh periods from t = 0 (Tsit5 at 1e-10): a chaotic transient that ends on the period-2
@@ -233,6 +235,8 @@ def test_lorenz_is_chaotic():
     assert int(classify(ys).code[0]) == Regime.UNRESOLVED
 
 
+# Slow: ~35 s quiet; the default run keeps test_periods_found_and_smallest
+@pytest.mark.slow
 def test_linear_response_is_period_one():
     # Constant stiffness, no contact loss (B0/k0 = 1.25 > |A| for both B): the closed-form
     # steady state x = B0/k0 + Re(A e^{i nu t}), A = B / (k0 - nu^2 + 2 i zeta nu).

@@ -456,6 +456,8 @@ def test_lyapunov_command_is_the_public_calls(cli, tmp_path, capsys):
 # --model bearing: the gear pair on flexible bearings (gearjax.GearBearingModel, 6 states)
 
 
+# Slow: ~23 s; test_bearing keeps the bearing model's Lyapunov sum in the default run
+@pytest.mark.slow
 def test_lyapunov_command_on_the_bearing_model(cli, tmp_path):
     assert cli(["lyapunov", "--model", "bearing", "--set", "kappa_p=20", "--set", "eta_g=0.1",
                 "--set", "zeta_g=0.2", "--transient", "5", "--periods", "10", "--record", "4",
