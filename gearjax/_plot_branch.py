@@ -60,8 +60,9 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
       arclength.
     - `overlay`: optional `(param_values, points)` from a brute-force sweep (e.g. Poincaré
       points of `gearjax.poincare` after the transient), drawn as dots sized by their number
-      (`gearjax.plot.marker_size`); `points` of shape `(k,)` or `(k, n_state)` (then
-      `component` is taken), `param_values` of shape `(k,)`.
+      (`gearjax.plot.marker_size`); `points` of shape `(k,)`, `(k, n_state)` or a sweep's
+      `ys` `(k, n_record, n_state)` (then `component` is taken; all `n_record` points of each
+      of the `k` members are drawn), `param_values` of shape `(k,)`.
     - `color`, `label`: of the branch (one legend entry per branch, on a stable part if any).
     - `annotate`: label the bifurcation points (`LP` fold, `PD` period doubling, `BP` branch
       point, `GS` grazing with tooth separation, `GB` grazing with the back flank: the orbit
@@ -137,14 +138,18 @@ def plot_branch(branch, ax=None, component=0, overlay=None, *, color=None, label
         pv, pts = overlay
         pv = np.asarray(pv, float).reshape(-1)
         pts = np.asarray(pts, float)
-        if pts.ndim == 2:
+        if pts.ndim in (2, 3):
             if comp is None:
                 raise ValueError(f"overlay points of shape {pts.shape} need an integer "
                                  f"component 0..{n_state - 1}, not a callable")
-            if pts.shape[1] != n_state:
-                raise ValueError(f"overlay points have shape {pts.shape}; allowed: (k,) or "
-                                 f"(k, n_state) = (k, {n_state})")
-            pts = pts[:, comp]
+            if pts.shape[-1] != n_state:
+                raise ValueError(f"overlay points have shape {pts.shape}; allowed: (k,), "
+                                 f"(k, n_state) = (k, {n_state}) or a sweep's ys (k, n_record, "
+                                 f"n_state) = (k, r, {n_state})")
+            pts = pts[..., comp]
+            if pts.ndim == 2:  # a sweep's points: each parameter value has r of them
+                pv = np.broadcast_to(pv[:, None], pts.shape).reshape(-1)
+                pts = pts.reshape(-1)
         if pts.shape != pv.shape:
             raise ValueError(
                 f"overlay: param_values {pv.shape} and points {pts.shape} do not match")

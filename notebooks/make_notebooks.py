@@ -347,7 +347,7 @@ nu_graze = brentq(lambda nu: linear_amplitude(nu) - P["gap"], 0.6, 0.8, xtol=1e-
 m0 = Bilinear(**P, nu=0.66)
 orbit0 = gj.find_periodic_orbit(m0, gj.poincare(m0, np.zeros(2), 100, 1).ys[0])
 branch = gj.continuation(m0, "nu", orbit0, (0.66, 0.76), step=0.004, max_step=0.004,
-                         max_steps=30 if SMALL else 80)
+                         max_steps=60 if SMALL else 80)
 for b in branch.bifurcations:
     print(b)
 graze = next(b for b in branch.bifurcations if "grazing" in b.kind)

@@ -177,6 +177,22 @@ def _branch_stand_in(param="zeta", periods=1, n=40, flip=25, kinds=("fold",)):
                                  bifurcations=bifs, periods=periods, segments=periods)
 
 
+def test_branch_overlay_takes_a_sweeps_points():
+    # A sweep's ys (k, n_record, n_state): every point of every member is drawn, at its
+    # member's parameter value, in the chosen component.
+    ys = np.arange(4 * 3 * 2, dtype=float).reshape(4, 3, 2)
+    pv = np.array([0.05, 0.06, 0.07, 0.08])
+    fig, ax = plt.subplots()
+    gj.plot_branch(_branch_stand_in(), ax=ax, component=1, overlay=(pv, ys))
+    (dots,) = [c for c in ax.collections if c.get_label() == "Poincaré points (sweep)"]
+    xy = np.asarray(dots.get_offsets())
+    np.testing.assert_array_equal(xy[:, 0], np.repeat(pv, 3))
+    np.testing.assert_array_equal(xy[:, 1], ys[..., 1].reshape(-1))
+    with pytest.raises(ValueError, match=r"a sweep's ys \(k, n_record, n_state\)"):
+        gj.plot_branch(_branch_stand_in(), overlay=(pv, np.zeros((4, 3, 5))))
+    plt.close(fig)
+
+
 def test_branch_plot_has_a_stable_unstable_legend_off_the_data():
     fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
     gj.plot_branch(_branch_stand_in(), ax=ax, label="period 1",
