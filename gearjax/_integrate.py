@@ -328,7 +328,7 @@ class FlowState(eqx.Module):
 
         - `model`: a gearjax model.
         - `t0`: the start time.
-        - `y0`: the state `(x, v)`, shape `(2,)`, finite.
+        - `y0`: the state, shape `(model.n_state,)` (`(x, v)` for the one-mesh models), finite.
 
         **Returns:** a `FlowState` with status 0 and zero work counters.
 
@@ -652,9 +652,10 @@ def poincare(model: AbstractPiecewiseModel, y0, n_transient: int, n_record: int,
 
     **Arguments:**
 
-    - `model`, `y0`: the model and the initial state at `t0`, `(2,)`; or a batch of initial
-      states `(batch, 2)` (basins of attraction, coexisting orbits), integrated on the lane
-      engine (`gearjax.sweep`'s; `engine="diffrax"`: the reference path, vmapped).
+    - `model`, `y0`: the model and the initial state at `t0`, `(n_state,)`; or a batch of
+      initial states `(batch, n_state)` (basins of attraction, coexisting orbits), integrated
+      on the lane engine (`gearjax.sweep`'s; `engine="diffrax"`: the reference path,
+      vmapped).
     - `n_transient`: section periods discarded first (>= 0).
     - `n_record`: section points returned (>= 1).
     - `every`: mesh periods per section period (>= 1).
@@ -665,7 +666,7 @@ def poincare(model: AbstractPiecewiseModel, y0, n_transient: int, n_record: int,
     - `engine`: for a batch, `"lanes"` (default) or `"diffrax"`; one state always runs on the
       diffrax path (the reference engine; differentiable with `jax.jacfwd`).
 
-    **Returns:** a `PoincareSection` with `ts` `(n_record,)`, `ys` `(n_record, 2)`, `status`,
+    **Returns:** a `PoincareSection` with `ts` `(n_record,)`, `ys` `(n_record, n_state)`, `status`,
     `stats`; for a batch every field gets a leading batch axis (on the lane engine
     `stats.num_segments` is 0: it has no segments). Failed solves give NaN points and a
     nonzero status. The model's values are checked first (`model.check()`).

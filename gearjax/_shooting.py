@@ -192,8 +192,9 @@ class PeriodicOrbit(eqx.Module):
     **Fields:**
 
     - `model`: the model (parameters) the orbit belongs to.
-    - `y0`: the state on the section $t \equiv 0 \pmod{pT}$, shape `(2,)`.
-    - `segment_states`: the shooting states at $t_i = i\,pT/m$, shape `(m, 2)` (`y0` first).
+    - `y0`: the state on the section $t \equiv 0 \pmod{pT}$, shape `(n_state,)`.
+    - `segment_states`: the shooting states at $t_i = i\,pT/m$, shape `(m, n_state)` (`y0`
+      first).
     - `monodromy`: the monodromy matrix $M = \partial\varphi_{0\to pT}/\partial y$ at `y0`.
     - `multipliers`: Floquet multipliers (complex eigenvalues of $M$), decreasing modulus.
     - `stable`: all $|\mu| < 1$ (asymptotically stable as a fixed point of the $pT$-map).
@@ -369,8 +370,8 @@ def find_periodic_orbit(model: AbstractPiecewiseModel, y0_guess, periods: int = 
     **Arguments:**
 
     - `model`: a gearjax model (exact or smoothed).
-    - `y0_guess`: initial guess, the state at $t = 0$, shape `(2,)` (the other segment states
-      are then obtained by integrating it), or all segment states, shape `(segments, 2)`.
+    - `y0_guess`: initial guess, the state at $t = 0$, shape `(n_state,)` (the other segment states
+      are then obtained by integrating it), or all segment states, shape `(segments, n_state)`.
     - `periods`: $p$, the period of the orbit in mesh periods.
     - `segments`: $m$, the number of shooting segments.
     - `options`: an `IntegrationOptions` (default `IntegrationOptions()`: Tsit5 at
