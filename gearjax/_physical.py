@@ -544,27 +544,23 @@ class SpurGearPair:
     @property
     def inertias(self) -> tuple[float, float]:
         r"""$(I_1, I_2)$ [kg·m²]: as given, or $\rho\pi b d_m^4/32$ with $d_m = (d_a + d_f)/2$."""
-        out = []
-        for i, given in enumerate((self.I1, self.I2)):
-            if given is not None:
-                out.append(given)
-            else:
-                d_m = 0.5e-3 * (self.tip_diameters[i] + self.root_diameters[i])
-                out.append(self.density * math.pi * 1e-3 * self.b * d_m ** 4 / 32.0)
-        return tuple(out)
+        return tuple(given if given is not None
+                     else self.density * math.pi * 1e-3 * self.b * d_m ** 4 / 32.0
+                     for given, d_m in zip((self.I1, self.I2), self._mean_diameters))
 
     @property
     def masses(self) -> tuple[float, float]:
         r"""$(m_1, m_2)$ [kg] moving with the gears' centres: as given (`mass1`, `mass2`), or the
         solid cylinder $\rho\pi b d_m^2/4$ with $d_m = (d_a + d_f)/2$ (as `inertias`)."""
-        out = []
-        for i, given in enumerate((self.mass1, self.mass2)):
-            if given is not None:
-                out.append(given)
-            else:
-                d_m = 0.5e-3 * (self.tip_diameters[i] + self.root_diameters[i])
-                out.append(self.density * math.pi * 1e-3 * self.b * d_m ** 2 / 4.0)
-        return tuple(out)
+        return tuple(given if given is not None
+                     else self.density * math.pi * 1e-3 * self.b * d_m ** 2 / 4.0
+                     for given, d_m in zip((self.mass1, self.mass2), self._mean_diameters))
+
+    @property
+    def _mean_diameters(self) -> tuple[float, float]:
+        """$d_m = (d_a + d_f)/2$ [m] of both gears (the solid-cylinder inertias and masses)."""
+        return tuple(0.5e-3 * (da + df)
+                     for da, df in zip(self.tip_diameters, self.root_diameters))
 
     @property
     def m_red(self) -> float:

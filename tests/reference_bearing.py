@@ -221,6 +221,15 @@ def switching_functions(y: Sequence[float], params: BearingParams | dict) -> np.
 # --------------------------------------------------------------------------------------------------
 
 
+
+def _bearing_law(u: float, eta_b: float, region: int) -> float:
+    """The bearing dead zone's law in `region` (+1: u - eta_b, -1: u + eta_b, 0: no force)."""
+    if region == 1:
+        return u - eta_b
+    if region == -1:
+        return u + eta_b
+    return 0.0
+
 def _field(t, y, regions, k, p: BearingParams):
     """The region's smooth vector field with stiffness value ``k`` (a list of 6 floats)."""
     x, v, up, vp, ug, vg = y
@@ -231,18 +240,8 @@ def _field(t, y, regions, k, p: BearingParams):
         w += k * d
     elif rm == -1:
         w += k * (d + p.eta)
-    if rp == 1:
-        gp = up - p.eta_p
-    elif rp == -1:
-        gp = up + p.eta_p
-    else:
-        gp = 0.0
-    if rg == 1:
-        gg = ug - p.eta_g
-    elif rg == -1:
-        gg = ug + p.eta_g
-    else:
-        gg = 0.0
+    gp = _bearing_law(up, p.eta_p, rp)
+    gg = _bearing_law(ug, p.eta_g, rg)
     return [
         v,
         p.B0 + p.B * math.cos(p.nu * t + p.theta) - w,
