@@ -23,6 +23,8 @@ import functools
 import math
 import warnings
 
+import numpy as np
+
 # ISO 6336-1, method B: coefficients of q' (Table "constants for the theoretical single
 # stiffness"), the correction factor C_M for solid gears, and the reference modulus of steel.
 _Q_COEFFICIENTS = (0.04723, 0.15551, 0.25791, -0.00635, -0.11654, -0.00193, -0.24188, 0.00529,
@@ -33,6 +35,10 @@ _POISSON_STEEL = 0.3
 
 _BACKLASH_TYPES = ("normal", "transverse", "circumferential")
 _STIFFNESS_LAWS = ("trapezoidal", "rectangular", "sinusoidal", "constant")
+# Running-in classes of ISO 6336-1:2019 §8.3.6.2 (Formulae (77) to (79)), and no running-in.
+_RUNNING_IN = ("case-hardened", "through-hardened", "cast-iron", "none")
+# The speed ranges of ISO 6336-1:2019 §6.5.3, in the order of `iso_dynamic_factor`'s codes.
+_KV_RANGES = ("subcritical", "main resonance", "intermediate", "supercritical")
 
 # Centre distance tolerance (in units of m_n) between a given a_w and the one implied by the
 # profile shifts: shifts quoted to two decimals change a_w by up to ~0.005 m_n.
@@ -76,6 +82,25 @@ def single_pitch_tolerance(quality: int, m_n: float, d: float) -> float:
     **Returns:** $f_{pt}$ in µm.
     """
     return (0.3 * (m_n + 0.4 * math.sqrt(d)) + 4.0) * 2.0 ** ((quality - 5) / 2)
+
+
+def profile_form_tolerance(quality: int, m_n: float, d: float) -> float:
+    r"""Profile form tolerance $f_{f\alpha}$ [µm] of ISO 1328-1:1995 (Annex B, informative).
+
+    $$f_{f\alpha} = \left(2.5\sqrt{m_n} + 0.17\sqrt{d} + 0.5\right) 2^{(Q - 5)/2}$$
+
+    (unrounded, at the gear's own $m_n$ and $d$, as `single_pitch_tolerance`). ISO 1328-1:2013
+    uses $f_{f\alpha} = (0.55 m_n + 5)\,2^{(A-5)/2}$ instead.
+
+    **Arguments:**
+
+    - `quality`: accuracy grade $Q \in \{0, \dots, 12\}$.
+    - `m_n`: normal module [mm].
+    - `d`: reference diameter [mm].
+
+    **Returns:** $f_{f\alpha}$ in µm.
+    """
+    return (2.5 * math.sqrt(m_n) + 0.17 * math.sqrt(d) + 0.5) * 2.0 ** ((quality - 5) / 2)
 
 
 def _mean_law_stiffness(law: str, contact_ratio: float) -> float:
@@ -172,6 +197,23 @@ class SpurGearPair:
       the line of action (a dead zone of ± the clearance; in µm, as the backlash; default 0).
     - `mass1`, `mass2`: the masses [kg] that move with each gear's centre on its bearings;
       `None` uses the solid cylinder of `inertias` ($\rho\pi b d_m^2/4$).
+    - `tip_relief`: the design tip relief $C_a$ [µm] of ISO 6336-1's $K_v$ (the same on both
+      gears, no root relief); `None` (default) uses the tip relief produced by running-in,
+      $C_{ay}$ (ISO 6336-1:2019 Table 8, note 1; 0 with `running_in="none"`), as the standard
+      says for gears without a specified profile modification. Only `iso_dynamic_factor`
+      uses it.
+    - `profile_form_deviation`: the profile form deviation $f_{f\alpha}$ [µm] of the larger gear
+      for $K_v$; `None` takes it from the `quality` grade (`profile_form_tolerance` of the
+      larger gear), or, with `te_amplitude` and no grade, equal to the base pitch deviation
+      (ISO 6336-1's Method C assumption $f_{f\alpha} = f_{pb}$), or 0 with neither.
+    - `sigma_Hlim`: allowable contact stress number $\sigma_{H\lim}$ [N/mm²] of the material
+      (both gears), for the running-in of $K_v$; default 1500, case-hardened steel (the ISO/TR
+      6336-30 example 1 material).
+    - `running_in`: the material class for the running-in allowances $y_p$, $y_f$ of $K_v$
+      (ISO 6336-1:2019 §8.3.6.2): `"case-hardened"` (default; Eh, IF, NT, NV:
+      $y = 0.075 f$, at most 3 µm), `"through-hardened"` (St, V, GGG perl./bai., GTS:
+      $y = 160 f/\sigma_{H\lim}$, limited above 5 m/s), `"cast-iron"` (GG, GGG ferr.:
+      $y = 0.275 f$, limited above 5 m/s), or `"none"` ($y_p = y_f = 0$ and $C_{ay} = 0$).
     """
 
     z1: int
@@ -212,6 +254,10 @@ class SpurGearPair:
     bearing_clearance2: float = 0.0
     mass1: float | None = None
     mass2: float | None = None
+    tip_relief: float | None = None
+    profile_form_deviation: float | None = None
+    sigma_Hlim: float = 1500.0
+    running_in: str = "case-hardened"
 
     # -- validation ---------------------------------------------------------------------------
 
@@ -299,6 +345,21 @@ class SpurGearPair:
                     _fail(name, value, f"{name} > 0 {unit}")
                 if not positive and value < 0:
                     _fail(name, value, f"{name} >= 0 {unit}")
+        for name in ("tip_relief", "profile_form_deviation"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value):
+                _fail(name, value, f"a finite real number {name} >= 0 [um], or None")
+            if value < 0:
+                _fail(name, value, f"{name} >= 0 [um], or None")
+        s_h = self.sigma_Hlim
+        if isinstance(s_h, bool) or not isinstance(s_h, (int, float)) or not math.isfinite(s_h) \
+                or s_h <= 0:
+            _fail("sigma_Hlim", s_h, "a finite sigma_Hlim > 0 [N/mm^2]")
+        if self.running_in not in _RUNNING_IN:
+            _fail("running_in", self.running_in, ", ".join(map(repr, _RUNNING_IN)))
 
     def _check_geometry(self):
         # The centre distance, before anything that depends on the working pressure angle.
@@ -618,6 +679,286 @@ class SpurGearPair:
         f_pt = max(single_pitch_tolerance(self.quality, self.m_n, d)
                    for d in self.reference_diameters)
         return f_pt * math.cos(self.alpha_t)
+
+    # -- dynamic factor K_v: ISO 6336-1:2019 method B (§6.5) ----------------------------------
+
+    @property
+    def total_contact_ratio(self) -> float:
+        r"""Total contact ratio $\varepsilon_\gamma = \varepsilon_\alpha + \varepsilon_\beta$."""
+        return self.contact_ratio + self.overlap_ratio
+
+    @property
+    def reduced_mass_per_width(self) -> float:
+        r"""ISO 6336-1's reduced mass $m_{red}$ [kg/mm], per unit face width (§6.5.3, Formulae
+        (7), (8)): $m_i^* = J_i^*/r_{bi}^2$ with $J_i^*$ the polar moment of inertia per unit face
+        width, $m_{red} = m_1^* m_2^*/(m_1^* + m_2^*)$. From `inertias` and the base radii, it is
+        `m_red` divided by $b$ (for solid blanks this is Formula (30) with $q = 0$, the
+        mean diameter $d_m = (d_a + d_f)/2$ and the same density)."""
+        return self.m_red / self.b
+
+    @property
+    def resonance_speed(self) -> float:
+        r"""Resonance running speed $n_{E1}$ [min⁻¹] of gear 1 (ISO 6336-1:2019 Formula (6)):
+
+        $$n_{E1} = \frac{30\,000}{\pi z_1}\sqrt{\frac{c_{\gamma\alpha}}{m_{red}}}$$
+
+        ($c_{\gamma\alpha}$ in N/(mm·µm), $m_{red}$ = `reduced_mass_per_width` in kg/mm): the
+        speed at which the mesh frequency equals $\omega_n/2\pi$. ISO's $z_1$ is the pinion;
+        here it is gear 1 (the driver), so that $N = n_1/n_{E1}$ is the same either way (the
+        mesh frequency $z_1 n_1 = z_2 n_2$)."""
+        return 30000.0 / (math.pi * self.z1) * math.sqrt(
+            self.c_gamma_alpha / self.reduced_mass_per_width)
+
+    def resonance_ratio(self, n1=None):
+        r"""Resonance ratio $N = n_1/n_{E1}$ (ISO 6336-1:2019 Formula (9)).
+
+        $N = \omega_{mesh}/\omega_n$; the Sato frequency of `to_dimensionless(law)` is
+        $\nu = N\sqrt{\bar k}$ (its time scale carries $k_{ref} = k_{mean}/\bar k$).
+
+        **Arguments:**
+
+        - `n1`: speed of gear 1 [min⁻¹], a number or an array; `None` uses the pair's `n1`.
+
+        **Returns:** $N$, a float for a number, a numpy array for an array.
+        """
+        n = self._speeds(n1, "n1")
+        out = n / self.resonance_speed
+        return float(out) if out.ndim == 0 else out
+
+    @property
+    def N_S(self) -> float:
+        r"""Lower limit $N_S$ of the main resonance range (ISO 6336-1:2019 Formulae (11),
+        (12)): $0.5 + 0.35\sqrt{(F_tK_AK_\gamma/b)/100}$ below 100 N/mm, else 0.85
+        ($K_\gamma = 1$, a single mesh)."""
+        load = self.line_load
+        return 0.5 + 0.35 * math.sqrt(load / 100.0) if load < 100.0 else 0.85
+
+    @property
+    def C_v(self) -> dict[str, float]:
+        r"""The factors $C_{v1}, \dots, C_{v7}$ of ISO 6336-1:2019 Table 8 at
+        $\varepsilon_\gamma$ = `total_contact_ratio`: for $1 < \varepsilon_\gamma \le 2$
+        0.32, 0.34, 0.23, 0.90, 0.47, 0.47; above 2, $C_{v1} = 0.32$,
+        $C_{v2} = 0.57/(\varepsilon_\gamma - 0.3)$, $C_{v3} = 0.096/(\varepsilon_\gamma - 1.56)$,
+        $C_{v4} = (0.57 - 0.05\varepsilon_\gamma)/(\varepsilon_\gamma - 1.44)$, $C_{v5} = 0.47$,
+        $C_{v6} = 0.12/(\varepsilon_\gamma - 1.74)$; $C_{v7}$ = 0.75 up to 1.5,
+        $0.125\sin[\pi(\varepsilon_\gamma - 2)] + 0.875$ up to 2.5, 1 above. A dict
+        `{"C_v1": ..., ..., "C_v7": ...}`."""
+        e = self.total_contact_ratio
+        if e <= 2.0:
+            c2, c3, c4, c6 = 0.34, 0.23, 0.90, 0.47
+        else:
+            c2, c3 = 0.57 / (e - 0.3), 0.096 / (e - 1.56)
+            c4, c6 = (0.57 - 0.05 * e) / (e - 1.44), 0.12 / (e - 1.74)
+        if e <= 1.5:
+            c7 = 0.75
+        elif e <= 2.5:
+            c7 = 0.125 * math.sin(math.pi * (e - 2.0)) + 0.875
+        else:
+            c7 = 1.0
+        return {"C_v1": 0.32, "C_v2": c2, "C_v3": c3, "C_v4": c4, "C_v5": 0.47, "C_v6": c6,
+                "C_v7": c7}
+
+    @property
+    def f_pb(self) -> float:
+        r"""Base pitch deviation $f_{pb}$ [µm] of $K_v$: `transmission_error` (with a grade,
+        $f_{pt}\cos\alpha_t$ of the larger gear, the one ISO 6336-1 §6.5.4 prescribes; with
+        `te_amplitude`, that amplitude; else 0)."""
+        return self.transmission_error
+
+    @property
+    def f_falpha(self) -> float:
+        r"""Profile form deviation $f_{f\alpha}$ [µm] of $K_v$: `profile_form_deviation` when
+        given; else, with a `quality` grade, `profile_form_tolerance` of the larger gear (the
+        larger value, ISO 6336-1 §6.5.4); with `te_amplitude` only, $f_{pb}$ (ISO 6336-1
+        §6.4.3 h, Method C's $f_{f\alpha} = f_{pb}$); with neither, 0."""
+        if self.profile_form_deviation is not None:
+            return self.profile_form_deviation
+        if self.quality is not None:
+            return max(profile_form_tolerance(self.quality, self.m_n, d)
+                       for d in self.reference_diameters)
+        return self.f_pb
+
+    @property
+    def C_ay(self) -> float:
+        r"""Tip relief produced by running-in $C_{ay}$ [µm] (ISO 6336-1:2019 Table 8, note 1):
+        $\tfrac{1}{18}(\sigma_{H\lim}/97 - 18.45)^2 + 1.5$; 0 with `running_in="none"`."""
+        if self.running_in == "none":
+            return 0.0
+        return (self.sigma_Hlim / 97.0 - 18.45) ** 2 / 18.0 + 1.5
+
+    @property
+    def C_a(self) -> float:
+        """Tip relief $C_a$ [µm] of $K_v$: `tip_relief`, or `C_ay` when it is None."""
+        return self.C_ay if self.tip_relief is None else self.tip_relief
+
+    def pitch_line_velocity(self, n1=None):
+        r"""Pitch line velocity $v = \pi d_1 n_1/60\,000$ [m/s] at the reference circle.
+
+        **Arguments:**
+
+        - `n1`: speed of gear 1 [min⁻¹], a number or an array; `None` uses the pair's `n1`.
+
+        **Returns:** $v$, a float for a number, a numpy array for an array.
+        """
+        out = math.pi * self.reference_diameters[0] * self._speeds(n1, "n1") / 60000.0
+        return float(out) if out.ndim == 0 else out
+
+    def running_in_allowances(self, n1=None):
+        r"""Running-in allowances $(y_p, y_f)$ [µm] of $f_{pb}$ and $f_{f\alpha}$ (ISO
+        6336-1:2019 §6.5.4: $y_p = y_\alpha$ of §8.3.6.2, and $y_f$ the same formula applied to
+        $f_{f\alpha}$), by `running_in`, with $v$ = `pitch_line_velocity`:
+
+        - `"case-hardened"` (Formula (79)): $y = 0.075 f$, at most 3 µm;
+        - `"through-hardened"` (77): $y = 160 f/\sigma_{H\lim}$, at most
+          $12\,800/\sigma_{H\lim}$ for $5 < v \le 10$ m/s and $6400/\sigma_{H\lim}$ above;
+        - `"cast-iron"` (78): $y = 0.275 f$, at most 22 µm for $5 < v \le 10$ m/s and 11 µm
+          above;
+        - `"none"`: 0.
+
+        One class for both gears (Formula (80)'s mean of two materials is not offered).
+
+        **Arguments:**
+
+        - `n1`: speed of gear 1 [min⁻¹], a number or an array; `None` uses the pair's `n1`.
+
+        **Returns:** `(y_p, y_f)`, floats for a number, numpy arrays for an array.
+        """
+        v = np.asarray(self.pitch_line_velocity(n1), dtype=float)
+        out = tuple(self._running_in(f, v) for f in (self.f_pb, self.f_falpha))
+        return tuple(float(y) for y in out) if v.ndim == 0 else out
+
+    def _running_in(self, f, v):
+        if self.running_in == "none":
+            return np.zeros_like(v)
+        if self.running_in == "case-hardened":
+            return np.full_like(v, min(0.075 * f, 3.0))
+        if self.running_in == "through-hardened":
+            y, cap_mid, cap_high = 160.0 * f / self.sigma_Hlim, 12800.0, 6400.0
+            cap_mid, cap_high = cap_mid / self.sigma_Hlim, cap_high / self.sigma_Hlim
+        else:
+            y, cap_mid, cap_high = 0.275 * f, 22.0, 11.0
+        cap = np.where(v <= 5.0, np.inf, np.where(v <= 10.0, cap_mid, cap_high))
+        return np.minimum(y, cap)
+
+    def iso_dynamic_factor_parameters(self, n1=None) -> dict:
+        r"""The inputs of ISO 6336-1 method B's $K_v$ at the speeds `n1` (see
+        `iso_dynamic_factor`): with the specific load $w = F_tK_AK_\gamma/b$ (`line_load`,
+        $K_\gamma = 1$) and $c'$ = `c_prime`,
+
+        $$B_p = \frac{c' f_{pb,eff}}{w},\quad B_f = \frac{c' f_{f\alpha,eff}}{w},\quad
+        B_k = \left|1 - \frac{c' C_a}{w}\right|,\quad f_{pb,eff} = f_{pb} - y_p,\quad
+        f_{f\alpha,eff} = f_{f\alpha} - y_f$$
+
+        (ISO 6336-1:2019 Formulae (15)–(19); Formula (17)'s $\min(C_{a1} + C_{f2},
+        C_{a2} + C_{f1})$ is $C_a$ for the same tip relief on both gears and no root relief,
+        the 2006 edition's form).
+
+        **Arguments:**
+
+        - `n1`: speed of gear 1 [min⁻¹], a number or an array; `None` uses the pair's `n1`.
+
+        **Returns:** a dict with `N`, `N_S`, `n_E1` [min⁻¹], `B_p`, `B_f`, `B_k`, `f_pb`,
+        `f_falpha`, `y_p`, `y_f`, `f_pb_eff`, `f_falpha_eff`, `C_a` [µm] and `C_v1`..`C_v7`
+        (`N`, `B_p`, `B_f`, `y_p`, `y_f` and the effective deviations follow the shape of `n1`;
+        the running-in limits of the through-hardened and cast-iron classes depend on speed).
+        """
+        n = self._speeds(n1, "n1")
+        y_p, y_f = (np.asarray(y, dtype=float) for y in self.running_in_allowances(n))
+        w, c = self.line_load, self.c_prime
+        f_pb_eff, f_fa_eff = self.f_pb - y_p, self.f_falpha - y_f
+        out = {"N": n / self.resonance_speed, "N_S": self.N_S, "n_E1": self.resonance_speed,
+               "B_p": c * f_pb_eff / w, "B_f": c * f_fa_eff / w,
+               "B_k": abs(1.0 - c * self.C_a / w), "f_pb": self.f_pb, "f_falpha": self.f_falpha,
+               "y_p": y_p, "y_f": y_f, "f_pb_eff": f_pb_eff, "f_falpha_eff": f_fa_eff,
+               "C_a": self.C_a, **self.C_v}
+        if n.ndim == 0:
+            out = {k: float(v) for k, v in out.items()}
+        return out
+
+    def iso_dynamic_factor(self, n1=None, *, N=None, with_range: bool = False,
+                           design_limits: bool = False):
+        r"""The dynamic factor $K_v$ of ISO 6336-1:2019 method B (§6.5; the same in the 2006
+        edition's §6.3), by the range of the resonance ratio $N = n_1/n_{E1}$
+        (`resonance_ratio`; $N_S$ = `N_S`):
+
+        $$K_v = \begin{cases}
+        N\,(C_{v1}B_p + C_{v2}B_f + C_{v3}B_k) + 1 & N \le N_S \text{ (subcritical, (13))}\\
+        C_{v1}B_p + C_{v2}B_f + C_{v4}B_k + 1 & N_S < N \le 1.15 \text{ (main resonance, (20))}\\
+        K_{1.5} + \dfrac{K_{1.15} - K_{1.5}}{0.35}(1.5 - N) & 1.15 < N < 1.5
+            \text{ (intermediate, (22))}\\
+        C_{v5}B_p + C_{v6}B_f + C_{v7} & N \ge 1.5 \text{ (supercritical, (21))}
+        \end{cases}$$
+
+        with $K_{1.15}$, $K_{1.5}$ the main-resonance and supercritical values, and $B_p$,
+        $B_f$, $B_k$, $C_{v1..7}$ of `iso_dynamic_factor_parameters` (the effective deviations
+        at the speed itself: with a speed-dependent running-in, `"through-hardened"` or
+        `"cast-iron"` above 5 m/s, the end values of the interpolation are those at $N$).
+
+        The standard does not recommend method B where $(v z_1/100)\sqrt{u^2/(1 + u^2)} <
+        3$ m/s (Method C is then accurate enough); no warning is raised, so that speed sweeps
+        can start from rest. $K_v$ is the formula's value, not bounded, the curve to set
+        beside a computed one; `design_limits=True` applies the standard's limits for rating,
+        $K_v \ge 1$ (§6.3) and, in the subcritical and supercritical ranges, $K_v \le 2$
+        (§6.2.6; in the main resonance and intermediate ranges the standard asks for method
+        A instead, and the value is left as it is).
+
+        **Arguments:**
+
+        - `n1`: speed of gear 1 [min⁻¹], a number or an array; `None` (with `N` also None)
+          uses the pair's `n1`.
+        - `N`: the resonance ratio instead of `n1` (a number or an array); give one of them.
+        - `with_range`: also return the range of each speed.
+        - `design_limits`: apply the limits $1 \le K_v$ (and $K_v \le 2$ outside main
+          resonance and the intermediate range).
+
+        **Returns:** $K_v$, a float for a number and a numpy array for an array; with
+        `with_range`, `(K_v, ranges)`, `ranges` a string (or an array of strings) among
+        `"subcritical"`, `"main resonance"`, `"intermediate"`, `"supercritical"`.
+
+        Raises `ValueError` naming `n1` (or `N`) for a speed that is not finite and positive.
+        """
+        if N is not None:
+            if n1 is not None:
+                _fail("N", N, "None when n1 is given (give one of n1, N)")
+            ratio = self._speeds(N, "N")
+            n = ratio * self.resonance_speed
+        else:
+            n = self._speeds(n1, "n1")
+            ratio = n / self.resonance_speed
+        p = self.iso_dynamic_factor_parameters(n)
+        b_p, b_f, b_k = (np.asarray(p[k], dtype=float) for k in ("B_p", "B_f", "B_k"))
+        c1, c2, c3, c4, c5, c6, c7 = (p[f"C_v{i}"] for i in range(1, 8))
+        k_sub = ratio * (c1 * b_p + c2 * b_f + c3 * b_k) + 1.0
+        k_main = c1 * b_p + c2 * b_f + c4 * b_k + 1.0
+        k_super = c5 * b_p + c6 * b_f + c7
+        k_mid = k_super + (k_main - k_super) / 0.35 * (1.5 - ratio)
+        code = np.select([ratio <= p["N_S"], ratio <= 1.15, ratio < 1.5], [0, 1, 2], 3)
+        k_v = np.choose(code, [k_sub, k_main, k_mid, k_super])
+        if design_limits:
+            k_v = np.maximum(k_v, 1.0)
+            k_v = np.where((code == 0) | (code == 3), np.minimum(k_v, 2.0), k_v)
+        names = np.asarray(_KV_RANGES)[code]
+        if k_v.ndim == 0:
+            k_v, names = float(k_v), str(names)
+        return (k_v, names) if with_range else k_v
+
+    def _speeds(self, value, name: str) -> np.ndarray:
+        """`value` (default: the pair's n1) as a float array, checked finite and positive."""
+        if value is None:
+            value = self.n1
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            _fail(name, value, f"finite {name} > 0 (a number or an array of numbers)")
+        if isinstance(value, bool) or arr.dtype == bool:
+            _fail(name, value, f"finite {name} > 0 (a number or an array of numbers)")
+        bad = ~np.isfinite(arr) | ~(arr > 0)
+        if np.any(bad):
+            first = float(arr[bad].flat[0]) if arr.ndim else float(arr)
+            unit = " [1/min]" if name == "n1" else ""
+            _fail(name, first, f"finite {name} > 0{unit}" + (
+                "" if arr.ndim == 0 else f" (element {int(np.flatnonzero(bad)[0])} of the array)"))
+        return arr
 
     # -- mapping to the Sato model --------------------------------------------------------------
 

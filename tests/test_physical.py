@@ -382,3 +382,265 @@ def test_bearing_model_needs_the_bearing_stiffness():
         _spur_example().to_bearing_model()
     with pytest.raises(ValueError, match="bearing_stiffness2"):
         _spur_example(bearing_stiffness1=1e9).to_bearing_model()
+
+
+# -- ISO 6336-1 method B dynamic factor K_v ----------------------------------------------------
+
+
+def _tr_example_kv(**overrides):
+    # ISO/TR 6336-30 example 1 with the inputs its K_v needs: ISO 1328-1:1995 grade 5 and a tip
+    # relief C_a = 70 um (as the drivetrain package's benchmark of this example enters them),
+    # case-hardened steel (sigma_Hlim = 1500 N/mm^2, the default running-in class).
+    return _iso_tr_6336_30_example(**{"quality": 5, "tip_relief": 70.0, **overrides})
+
+
+def test_iso_tr_6336_30_example_dynamic_factor():
+    pair = _tr_example_kv()
+    # ISO/TR 6336-30:2022 Table 4 (as quoted by a third-party test of the example): eps_beta =
+    # 1.08, eps_gamma = 2.63, K_v = 1.00, to the published digits.
+    assert round(pair.overlap_ratio, 2) == 1.08
+    assert round(pair.total_contact_ratio, 2) == 2.63
+    k_v, where = pair.iso_dynamic_factor(with_range=True)
+    assert where == "subcritical"  # 360 1/min, far below the resonance
+    assert round(k_v, 2) == 1.00
+    # Guards the tip-relief reading: without the 70 um relief (C_a = C_ay from running-in, about
+    # 2 um for sigma_Hlim = 1500) the factor would round to 1.01, not the published 1.00.
+    assert round(_tr_example_kv(tip_relief=None).iso_dynamic_factor(), 2) == 1.01
+
+
+def test_resonance_speed_by_hand_from_published_values():
+    # ISO/TR 6336-30 example 1: published diameters (Table 4: d, d_a, d_b) and c_gamma_alpha =
+    # 17.465, solid steel blanks: J* = rho pi d_m^4/32 per mm of face width, m* = J*/r_b^2 (ISO
+    # 6336-1 Formulae (7), (8)), n_E1 = 30000/(pi z1) sqrt(c_gamma_alpha/m_red) (Formula (6)).
+    # The root diameters are the basic rack's, d - 2 m_n (h_fP - x) (the published 120.82 and
+    # 833.52 mm come from the generating shifts x_E with the tooth thickness allowances; with
+    # them m_red would be 0.6 % smaller).
+    rho = 7830e-9  # kg/mm^3
+    d_f1, d_f2 = 141.34 - 2 * 8 * (1.4 - 0.145), 856.35 - 2 * 8 * 1.4
+    d_m1, d_m2 = (159.66 + d_f1) / 2, (872.35 + d_f2) / 2
+    m1 = rho * math.pi * d_m1**4 / 32 / (132.20 / 2) ** 2  # kg/mm
+    m2 = rho * math.pi * d_m2**4 / 32 / (800.97 / 2) ** 2
+    m_red = m1 * m2 / (m1 + m2)
+    n_e1 = 30000 / (math.pi * 17) * math.sqrt(17.465 / m_red)
+    pair = _tr_example_kv()
+    assert pair.reduced_mass_per_width == pytest.approx(m_red, rel=5e-4)
+    assert pair.resonance_speed == pytest.approx(n_e1, rel=5e-4)
+    assert pair.resonance_ratio() == pytest.approx(360.0 / n_e1, rel=5e-4)
+    # ISO's approximate Formula (30) for solid blanks of one density (it puts d_m2 = u d_m1):
+    # within 1 % of the exact reduced mass of this pair.
+    u = 103 / 17
+    approx = math.pi / 8 * (d_m1 / 132.20) ** 2 * d_m1**2 / (1 / rho + 1 / (rho * u**2))
+    assert approx == pytest.approx(m_red, rel=1e-2)
+
+
+def test_resonance_speed_of_the_spur_example_by_hand():
+    # Given inertias (kg m^2), base radii (m), c_gamma_alpha by hand as in
+    # test_spur_example_by_hand; per mm of face width m_red/b.
+    c20 = math.cos(math.radians(20))
+    eps = (0.5 * math.sqrt(88.0**2 - (80 * c20) ** 2) + 0.5 * math.sqrt(168.0**2 - (160 * c20) ** 2)
+           - 120.0 * math.sin(math.radians(20))) / (math.pi * 4.0 * c20)
+    c_ga = 0.8 * 0.975 / (0.04723 + 0.15551 / 20 + 0.25791 / 40) * (0.75 * eps + 0.25)
+    m1, m2 = 1.5e-3 / (0.040 * c20) ** 2, 2.0e-2 / (0.080 * c20) ** 2
+    m_red = m1 * m2 / (m1 + m2) / 40.0  # kg/mm
+    n_e1 = 30000 / (math.pi * 20) * math.sqrt(c_ga / m_red)
+    pair = _spur_example()
+    assert pair.reduced_mass_per_width == pytest.approx(m_red, rel=1e-12)
+    assert pair.resonance_speed == pytest.approx(n_e1, rel=1e-12)
+    # The same resonance as the mesh-frequency/natural-frequency ratio of the dynamics.
+    assert pair.resonance_ratio() == pytest.approx(pair.omega_mesh / pair.omega_n, rel=1e-12)
+    for law in ("trapezoidal", "rectangular", "sinusoidal"):
+        k_bar = pair.scales(law)["mean_stiffness"]
+        assert pair.to_dimensionless(law)["nu"] == pytest.approx(
+            pair.resonance_ratio() * math.sqrt(k_bar), rel=1e-12)
+
+
+def test_dynamic_factor_of_a_spur_pair_by_hand():
+    # The spur example with grade 6 and 10 um of tip relief, case-hardened: every input by
+    # hand, the coefficients of ISO 6336-1 Table 8 for eps_gamma <= 2 written out.
+    pair = _spur_example(te_amplitude=None, quality=6, tip_relief=10.0)
+    c20 = math.cos(math.radians(20))
+    eps = (0.5 * math.sqrt(88.0**2 - (80 * c20) ** 2) + 0.5 * math.sqrt(168.0**2 - (160 * c20) ** 2)
+           - 120.0 * math.sin(math.radians(20))) / (math.pi * 4.0 * c20)
+    c_prime = 0.8 * 0.975 / (0.04723 + 0.15551 / 20 + 0.25791 / 40)
+    f_pb = (0.3 * (4 + 0.4 * math.sqrt(160)) + 4) * math.sqrt(2) * c20  # the larger gear
+    f_fa = (2.5 * math.sqrt(4) + 0.17 * math.sqrt(160) + 0.5) * math.sqrt(2)
+    f_pb_eff, f_fa_eff = 0.925 * f_pb, 0.925 * f_fa  # y = 0.075 f, below the 3 um limit
+    w = 5000.0 / 40.0  # F_t K_A/b, N/mm
+    b_p, b_f, b_k = c_prime * f_pb_eff / w, c_prime * f_fa_eff / w, abs(1 - c_prime * 10.0 / w)
+    c_v7 = 0.125 * math.sin(math.pi * (eps - 2)) + 0.875
+    n_e1 = pair.resonance_speed
+    cases = {0.5: 0.5 * (0.32 * b_p + 0.34 * b_f + 0.23 * b_k) + 1,
+             1.0: 0.32 * b_p + 0.34 * b_f + 0.90 * b_k + 1,
+             2.0: 0.47 * b_p + 0.47 * b_f + c_v7}
+    for ratio, want in cases.items():
+        assert pair.iso_dynamic_factor(ratio * n_e1) == pytest.approx(want, rel=1e-12)
+    p = pair.iso_dynamic_factor_parameters()
+    assert (p["B_p"], p["B_f"], p["B_k"]) == pytest.approx((b_p, b_f, b_k), rel=1e-12)
+    assert p["N_S"] == 0.85  # 125 N/mm
+
+
+def test_dynamic_factor_ranges_behave_as_the_standard_says():
+    pair = _spur_example(te_amplitude=None, quality=7)
+    ratio = np.array([0.2, 0.4, 0.8, 0.86, 1.0, 1.15, 1.15 + 1e-12, 1.3, 1.5 - 1e-12, 1.5, 2.0,
+                      5.0])
+    k_v, where = pair.iso_dynamic_factor(N=ratio, with_range=True)
+    assert isinstance(k_v, np.ndarray) and k_v.shape == ratio.shape
+    assert list(where) == ["subcritical"] * 3 + ["main resonance"] * 3 + ["intermediate"] * 3 \
+        + ["supercritical"] * 3
+    # Subcritical: K_v - 1 proportional to N.
+    assert (k_v[1] - 1) / (k_v[0] - 1) == pytest.approx(2.0, rel=1e-12)
+    assert (k_v[2] - 1) / (k_v[0] - 1) == pytest.approx(4.0, rel=1e-12)
+    # Main resonance and supercritical: independent of N.
+    assert k_v[3] == pytest.approx(k_v[4], rel=1e-14) and k_v[4] == pytest.approx(k_v[5])
+    assert k_v[9] == pytest.approx(k_v[10], rel=1e-14) and k_v[10] == pytest.approx(k_v[11])
+    # Intermediate: continuous at both ends and linear between the end values.
+    assert k_v[6] == pytest.approx(k_v[5], rel=1e-9)
+    assert k_v[8] == pytest.approx(k_v[9], rel=1e-9)
+    assert k_v[7] == pytest.approx(k_v[9] + (k_v[5] - k_v[9]) * (1.5 - 1.3) / 0.35, rel=1e-12)
+    # At N_S the standard is not continuous: the main resonance value lies above the
+    # subcritical one (C_v4 > C_v3 and N_S < 1).
+    n_s = pair.N_S
+    below, above = pair.iso_dynamic_factor(N=np.array([n_s, n_s * (1 + 1e-12)]))
+    assert above > below + 0.05
+    # The resonance peak: the main-resonance value is the largest of the curve.
+    assert k_v[4] == k_v.max()
+
+
+def test_dynamic_factor_scalars_arrays_and_the_resonance_ratio():
+    pair = _spur_example()
+    n1 = np.array([1000.0, 20000.0, 60000.0])
+    by_speed = pair.iso_dynamic_factor(n1)
+    by_ratio = pair.iso_dynamic_factor(N=n1 / pair.resonance_speed)
+    np.testing.assert_allclose(by_speed, by_ratio, rtol=1e-12)
+    assert isinstance(pair.iso_dynamic_factor(), float)
+    assert pair.iso_dynamic_factor() == pytest.approx(pair.iso_dynamic_factor(6000.0))
+    k, where = pair.iso_dynamic_factor(1000.0, with_range=True)
+    assert isinstance(k, float) and where == "subcritical"
+    assert pair.iso_dynamic_factor(n1.reshape(3, 1)).shape == (3, 1)
+    assert isinstance(pair.resonance_ratio(), float)
+    assert isinstance(pair.iso_dynamic_factor_parameters()["B_p"], float)
+
+
+def test_low_load_limit_of_the_main_resonance():
+    # Formula (11) below 100 N/mm, 0.85 above; continuous at 100 N/mm.
+    assert _spur_example(T1=40.0).N_S == pytest.approx(0.5 + 0.35 * math.sqrt(0.25))  # 25 N/mm
+    assert _spur_example().N_S == 0.85  # 125 N/mm
+    assert _spur_example(T1=160.0 * (1 - 1e-9)).N_S == pytest.approx(0.85, abs=1e-9)
+
+
+def test_table_8_coefficients():
+    spur = _spur_example()  # eps_gamma = eps_alpha = 1.635 <= 2
+    assert spur.total_contact_ratio == pytest.approx(spur.contact_ratio)
+    c = spur.C_v
+    assert [c[f"C_v{i}"] for i in range(1, 7)] == [0.32, 0.34, 0.23, 0.90, 0.47, 0.47]
+    helical = _tr_example_kv()  # eps_gamma = 2.633 > 2.5
+    e = helical.total_contact_ratio
+    c = helical.C_v
+    assert (c["C_v2"], c["C_v3"], c["C_v4"], c["C_v6"], c["C_v7"]) == pytest.approx(
+        (0.57 / (e - 0.3), 0.096 / (e - 1.56), (0.57 - 0.05 * e) / (e - 1.44), 0.12 / (e - 1.74),
+         1.0), rel=1e-12)
+    # C_v7 is continuous at eps_gamma = 2.5, where its sine (of an angle in radians) peaks:
+    # face widths either side (eps_gamma 2.5 -+ 1e-3 gives 1 - 0.125 (1e-3 pi)^2/2 below).
+    eps_a, per_mm = helical.contact_ratio, helical.overlap_ratio / helical.b
+    b_edge = (2.5 - eps_a) / per_mm
+    lo = _tr_example_kv(b=b_edge - 1e-3 / per_mm).C_v["C_v7"]
+    hi = _tr_example_kv(b=b_edge + 1e-3 / per_mm).C_v["C_v7"]
+    assert hi == 1.0
+    assert lo == pytest.approx(1 - 0.125 * (1e-3 * math.pi) ** 2 / 2, abs=1e-9)
+
+
+def test_deviations_running_in_and_tip_relief_inputs():
+    graded = _spur_example(te_amplitude=None, quality=6)
+    d2 = 160.0
+    assert _physical.profile_form_tolerance(6, 4.0, d2) == pytest.approx(
+        (2.5 * 2 + 0.17 * math.sqrt(d2) + 0.5) * math.sqrt(2))
+    assert graded.f_falpha == pytest.approx(_physical.profile_form_tolerance(6, 4.0, d2))
+    assert graded.f_pb == graded.transmission_error
+    harmonic = _spur_example(te_amplitude=5.0)  # Method C's f_falpha = f_pb
+    assert harmonic.f_pb == 5.0 and harmonic.f_falpha == 5.0
+    assert _spur_example(te_amplitude=None).f_falpha == 0.0
+    assert _spur_example(profile_form_deviation=7.5).f_falpha == 7.5
+    # Running-in tip relief, Table 8 note 1, for sigma_Hlim = 1500 and 700 N/mm^2.
+    assert graded.C_ay == pytest.approx((1500 / 97 - 18.45) ** 2 / 18 + 1.5)
+    assert _spur_example(sigma_Hlim=700.0).C_ay == pytest.approx(
+        (700 / 97 - 18.45) ** 2 / 18 + 1.5)
+    assert graded.C_a == graded.C_ay and _spur_example(tip_relief=12.0).C_a == 12.0
+    assert _spur_example(running_in="none").C_a == 0.0
+
+
+def test_running_in_allowances_by_class_and_speed():
+    # Through-hardened, sigma_Hlim = 640: y = 160 f/640 = f/4, at most 20 um for 5 < v <= 10
+    # m/s and 10 um above (12800/640, 6400/640). f_pb = f_falpha = 100 um (te_amplitude).
+    pair = _spur_example(te_amplitude=100.0, running_in="through-hardened", sigma_Hlim=640.0)
+    v = np.array([4.0, 8.0, 20.0])  # m/s at d1 = 80 mm
+    n1 = v * 60000 / (math.pi * 80.0)
+    np.testing.assert_allclose(pair.pitch_line_velocity(n1), v, rtol=1e-12)
+    y_p, y_f = pair.running_in_allowances(n1)
+    np.testing.assert_allclose(y_p, [25.0, 20.0, 10.0], rtol=1e-12)
+    np.testing.assert_allclose(y_f, y_p, rtol=1e-12)
+    cast = _spur_example(te_amplitude=100.0, running_in="cast-iron")
+    np.testing.assert_allclose(cast.running_in_allowances(n1)[0], [27.5, 22.0, 11.0])
+    hard = _spur_example(te_amplitude=100.0)  # case-hardened: 0.075 f, at most 3 um
+    assert hard.running_in_allowances() == (3.0, 3.0)
+    assert _spur_example(te_amplitude=20.0).running_in_allowances() == pytest.approx((1.5, 1.5))
+    assert _spur_example(te_amplitude=20.0, running_in="none").running_in_allowances() == (0, 0)
+
+
+def test_dynamic_factor_monotone_in_the_deviations_and_best_at_the_deflection():
+    ratio = np.array([0.5, 1.0, 1.3, 2.0])  # one speed in each range
+    coarse = [_spur_example(te_amplitude=None, quality=q).iso_dynamic_factor(N=ratio)
+              for q in (4, 6, 8, 10)]
+    assert np.all(np.diff(np.stack(coarse), axis=0) > 0)  # a coarser grade, a larger K_v
+    # Running-in lowers the effective deviations, hence K_v (same tip relief).
+    worn = _spur_example(te_amplitude=None, quality=7, tip_relief=0.0)
+    fresh = _spur_example(te_amplitude=None, quality=7, tip_relief=0.0, running_in="none")
+    assert np.all(worn.iso_dynamic_factor(N=ratio) < fresh.iso_dynamic_factor(N=ratio))
+    # B_k vanishes where the tip relief equals the static deflection c' C_a = F_t K_A/b: the
+    # main resonance K_v is smallest there.
+    base = _spur_example(te_amplitude=None, quality=6)
+    best = base.line_load / base.c_prime
+    relief = np.linspace(0.0, 3 * best, 61)
+    main = [_spur_example(te_amplitude=None, quality=6, tip_relief=float(c)).iso_dynamic_factor(
+        N=1.0) for c in relief]
+    assert abs(relief[int(np.argmin(main))] - best) <= relief[1] - relief[0]
+
+
+def test_dynamic_factor_design_limits():
+    # An accurate, heavily loaded spur pair in the supercritical range: C_v7 = 0.76 and small
+    # B_p, B_f give K_v < 1; the rating value is 1.
+    fine = _spur_example(te_amplitude=None, quality=3, tip_relief=0.0, T1=600.0)
+    raw = fine.iso_dynamic_factor(N=3.0)
+    assert raw < 1.0 and fine.iso_dynamic_factor(N=3.0, design_limits=True) == 1.0
+    # A light, coarse pair: subcritical K_v above 2 is limited to 2, main resonance is not.
+    light = _spur_example(T1=20.0, te_amplitude=None, quality=11)
+    ratio = np.array([light.N_S, 1.0])
+    raw = light.iso_dynamic_factor(N=ratio)
+    limited = light.iso_dynamic_factor(N=ratio, design_limits=True)
+    assert raw[0] > 2 and limited[0] == 2.0
+    assert raw[1] > 2 and limited[1] == raw[1]
+
+
+@pytest.mark.parametrize("kwargs, name, allowed", [
+    (dict(tip_relief=-1.0), "tip_relief", "tip_relief >= 0"),
+    (dict(tip_relief=math.inf), "tip_relief", "finite"),
+    (dict(profile_form_deviation=-0.5), "profile_form_deviation", "profile_form_deviation >= 0"),
+    (dict(sigma_Hlim=0.0), "sigma_Hlim", "sigma_Hlim > 0"),
+    (dict(sigma_Hlim=math.nan), "sigma_Hlim", "sigma_Hlim > 0"),
+    (dict(running_in="nitrided"), "running_in", "'case-hardened'"),
+])
+def test_bad_dynamic_factor_inputs(kwargs, name, allowed):
+    with pytest.raises(ValueError, match=rf"\b{name} = ") as e:
+        _spur_example(**kwargs)
+    assert allowed in str(e.value)
+
+
+@pytest.mark.parametrize("call, name, value", [
+    (dict(n1=math.nan), "n1", "nan"), (dict(n1=math.inf), "n1", "inf"),
+    (dict(n1=0.0), "n1", "0.0"), (dict(n1=-5.0), "n1", "-5.0"),
+    (dict(n1=np.array([100.0, -1.0])), "n1", "-1.0"), (dict(n1="fast"), "n1", "'fast'"),
+    (dict(N=np.array([0.5, np.nan])), "N", "nan"), (dict(n1=100.0, N=1.0), "N", "1.0"),
+])
+def test_bad_speeds(call, name, value):
+    with pytest.raises(ValueError, match=rf"\b{name} = {re.escape(value)} ") as e:
+        _spur_example().iso_dynamic_factor(**call)
+    assert "allowed:" in str(e.value)
