@@ -15,6 +15,9 @@ N/(mm·µm), torque in N·m, speed in min⁻¹, inertia in kg·m². The dynamic 
 With bearing stiffnesses (and damping, clearances, masses) it also maps the pair onto the gear
 pair on flexible bearings, `GearBearingModel` (`to_bearing_model`, `docs/models.md` §3).
 
+It also gives the dynamic factor $K_v$ of ISO 6336-1:2019 method B (§6.5) for any speeds
+(`iso_dynamic_factor`, `docs/physical.md`), the standard's curve beside the computed one.
+
 This is plain Python (floats, not traced): a design-time conversion, not part of the model.
 """
 
@@ -148,6 +151,10 @@ class SpurGearPair:
     $\omega_n = \sqrt{k_{mean}/m_{red}}$, $F_{bt} = T_1/r_{b1}$, $\delta_{st} = F_{bt}/k_{mean}$,
     $\omega_{mesh} = 2\pi z_1 n_1/60$. See `to_dimensionless` for the mapping to $(\zeta, \nu,
     B_0, B, \eta)$ and `docs/physical.md` for the choices made.
+
+    **Dynamic factor.** `iso_dynamic_factor` is ISO 6336-1 method B's $K_v$ (resonance speed
+    `resonance_speed`, ratio `resonance_ratio`, `N_S`, `C_v`, `iso_dynamic_factor_parameters`),
+    with the inputs `tip_relief`, `profile_form_deviation`, `sigma_Hlim` and `running_in`.
 
     **Arguments:** (all keyword-only)
 
@@ -916,6 +923,12 @@ class SpurGearPair:
         `"subcritical"`, `"main resonance"`, `"intermediate"`, `"supercritical"`.
 
         Raises `ValueError` naming `n1` (or `N`) for a speed that is not finite and positive.
+
+        **Sources:** written from ISO 6336-1:2019 §6.5.3–§6.5.7, Table 8 and §8.3.6.2;
+        cross-checked against the open-source `drivetrain` package (`ISO_6336`) and a C++
+        implementation. They agree on every coefficient; where they differ from the standard (a
+        MATLAB version's $C_{v7}$ in degrees, $y_f$ without the 3 µm limit) the standard is
+        followed (`docs/physical.md`, "Dynamic factor K_v").
         """
         if N is not None:
             if n1 is not None:
