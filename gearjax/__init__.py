@@ -37,6 +37,10 @@ from ._curves import (
     BifurcationCurve as BifurcationCurve,
     SpecialPoint as SpecialPoint,
 )
+from ._dynamic_factor import (
+    dynamic_factor as dynamic_factor,
+    DynamicFactorCurve as DynamicFactorCurve,
+)
 from ._data import (
     load_transmission_error as load_transmission_error,
     TransmissionErrorData as TransmissionErrorData,
