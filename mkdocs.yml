@@ -67,12 +67,14 @@ nav:
   - Data format: data.md
   - Command line: cli.md
   - Physical gear pairs: physical.md
+  - Dynamic factor curves: dynamic_factor.md
   - Testing: testing.md
   - Results:
       - The paper's claims: paper_claims.md
       - Realistic gears: realistic_gears.md
       - Gears on flexible bearings: bearing_model.md
       - Bearing clearances and chaos: bearing_regime_map.md
+      - K_v beside ISO 6336-1: dynamic_factor_iso.md
   - Notebooks:
       - Orbits and continuation: notebooks/orbits_and_continuation.ipynb
       - From a gear pair: notebooks/gear_pair_to_model.ipynb
@@ -86,6 +88,7 @@ nav:
       - Sweeps and regimes: api/sweeps.md
       - Orbits and continuation: api/orbits.md
       - Lyapunov exponents: api/lyapunov.md
+      - Dynamic loads and design: api/design.md
       - Data and fitting: api/fitting.md
       - Gear pairs and the paper: api/paper.md
       - Plots: api/plots.md

@@ -129,3 +129,25 @@ def test_bearing_regime_map_writes_its_measures(tmp_path):
     (tmp_path / "bearing_regime_map.md").unlink()
     exp.main(["--md-only", "--out", str(tmp_path)])
     assert (tmp_path / "bearing_regime_map.md").read_text() == text
+
+
+@pytest.mark.slow  # two dynamic_factor compilations (two stiffness laws) and a bisection; ~2 min
+def test_dynamic_factor_iso_writes_the_curves_beside_iso(tmp_path):
+    import gearjax as gj
+
+    exp = _load("dynamic_factor_iso")
+    assert exp.main(["--n-speeds", "5", "--transient", "20", "--record", "4", "--settle", "20",
+                     "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "dynamic_factor_iso.json").read_text())
+    N = np.asarray(data["N"])
+    assert np.allclose(N, np.linspace(0.2, 2.0, 5))
+    # ISO's column is the pair's own method-B value at those speeds, not recomputed here.
+    pair = gj.SpurGearPair(**exp.PAIR)
+    assert np.allclose(data["iso"], pair.iso_dynamic_factor(N=N), rtol=1e-12)
+    for law in exp.LAWS:
+        c = data["curves"][law]
+        assert c["failed"] == 0 and len(c["up"]) == 5
+        assert all(k >= 1.0 - 1e-9 for k in c["up"] + c["down"])  # a peak is never below static
+    text = (tmp_path / "dynamic_factor_iso.md").read_text()
+    assert "| trapezoidal | subcritical |" in text
+    assert (tmp_path / "dynamic_factor_iso.png").stat().st_size > 10_000
