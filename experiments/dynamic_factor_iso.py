@@ -194,10 +194,10 @@ def _markdown(r):
             f"sweeps differ at {len(band)} of {len(r['N'])} speeds"
             + (f" (N = {', '.join(f'{n:.3f}' for n in band)})" if band else "") + ".")
         for j in jumps:
-            lines.append(
-                f"  - the {j['direction']} sweep jumps at N = {j['speed']:.5f} "
-                f"({'refined by bisection to ' + format(j['bracket'][1] - j['bracket'][0], '.1e') if j['refined'] else 'grid bracket'}"
-                f", the {j['edge']} edge of a band)")
+            width = j["bracket"][1] - j["bracket"][0]
+            how = f"refined by bisection to {width:.1e}" if j["refined"] else "grid bracket"
+            lines.append(f"  - the {j['direction']} sweep jumps at N = {j['speed']:.5f} "
+                         f"({how}, the {j['edge']} edge of a band)")
     return "\n".join(lines) + "\n"
 
 

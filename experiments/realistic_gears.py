@@ -90,9 +90,8 @@ def sample(name, n, rng):
         T1 = w[i] * geo["b"] * d1 / 2000.0
         loaded = gj.SpurGearPair(**geo, T1=T1, n1=1000.0, zeta=float(zeta[i]),
                                  backlash=float(jf[i] * jmin), quality=int(q[i]))
-        # resonance speed n_E1: the mesh frequency equals the natural frequency
-        n_E1 = loaded.omega_n * 60.0 / (2 * math.pi * geo["z1"])
-        pair = dataclasses.replace(loaded, n1=float(N[i] * n_E1))
+        # ISO 6336-1's resonance speed n_E1: the mesh frequency equals the natural frequency
+        pair = dataclasses.replace(loaded, n1=float(N[i] * loaded.resonance_speed))
         v = math.pi * d1 * 1e-3 * pair.n1 / 60.0
         pairs.append(pair)
         rows.append(dict(N=float(N[i]), line_load=float(w[i]), backlash=float(jf[i] * jmin),
