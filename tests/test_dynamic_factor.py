@@ -12,6 +12,8 @@ References (never the package against itself):
   (docs/paper_claims.md), which must not be reported as periodic.
 """
 
+import dataclasses
+
 import diffrax
 import numpy as np
 import pytest
@@ -97,6 +99,25 @@ def test_chaotic_members_are_flagged():
     assert curve.regime[0, 0] == gj.Regime.PERIODIC
     assert np.all(curve.regime[:, 1] != gj.Regime.PERIODIC)
     assert curve.labels("up")[1] != "period 1"
+
+
+def test_a_pair_in_rpm_in_N_and_in_nu_is_one_curve():
+    pair = gj.SpurGearPair(z1=20, z2=40, m_n=4.0, b=40.0, T1=200.0, n1=6000.0, I1=1.5e-3,
+                           I2=2.0e-2, zeta=0.07, backlash=100.0, te_amplitude=5.0)
+    N = np.array([0.5, 1.3])
+    by_N = gj.dynamic_factor(pair, N, unit="N", **RUN)
+    by_rpm = gj.dynamic_factor(pair, N * pair.resonance_speed, unit="rpm", **RUN)
+    by_nu = gj.dynamic_factor(pair, by_N.nu, unit="nu", **RUN)
+    for c in (by_rpm, by_nu):
+        np.testing.assert_allclose(c.peak, by_N.peak, rtol=1e-9)
+        np.testing.assert_allclose(c.rpm, by_N.rpm, rtol=1e-12)
+    np.testing.assert_allclose(by_N.N, N, rtol=1e-12)
+    # Each speed is the pair's own model at that speed: nu and the excitation B follow it.
+    for n1, nu in zip(by_N.rpm, by_N.nu):
+        at = dataclasses.replace(pair, n1=float(n1)).to_dimensionless()
+        assert nu == pytest.approx(at["nu"], rel=1e-12)
+    np.testing.assert_allclose(by_N.iso, pair.iso_dynamic_factor(by_N.rpm), rtol=1e-12)
+    assert by_nu.iso is not None and by_N.provenance["unit"] == "N"
 
 
 def test_bad_input_is_named():
