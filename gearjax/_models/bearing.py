@@ -186,6 +186,20 @@ class GearBearingModel(AbstractPiecewiseModel):
             g = _contact.smooth_backlash(delta, self.eta, self.smoothing)
         return self.mesh_stiffness(t) * g
 
+    def mesh_force_in_piece(self, t, y, piece, t_period):
+        """`mesh_force` with the stiffness of time piece `piece` (of the period starting at
+        `t_period`): the piece's own one-sided limit at its ends (see
+        `SatoModel.mesh_force_in_piece`). Broadcasts over `t` and `y`."""
+        delta, _ = self.mesh_deflection(y)
+        k = _stiffness.stiffness_in_piece(self.stiffness, not self.exact,
+                                          jnp.asarray(t) - t_period, piece, self.nu,
+                                          self.t_double, self.k0, self.smoothing)
+        if self.exact:
+            g = _contact.backlash(delta, self.eta)
+        else:
+            g = _contact.smooth_backlash(delta, self.eta, self.smoothing)
+        return k * g
+
     def _accelerations(self, c, y, k, g_mesh, g_p, g_g):
         """$(x'', u_p'', u_g'')$ from the three dead-zone values and the stiffness."""
         v, vp, vg = y[..., 1], y[..., 3], y[..., 5]

@@ -524,6 +524,24 @@ class MullerModel(AbstractGearModel):
             force = force + k[j] * g
         return force
 
+    def mesh_force_in_piece(self, t, y, piece, t_period) -> Float[Array, "..."]:
+        """The palisade force of time piece `piece` of the period starting at `t_period` (the
+        pairs in mesh and their stiffnesses of that piece): `mesh_force` inside the piece, and at
+        its ends the piece's own one-sided limit (the pair stiffness jumps at $t_{II}$ and at the
+        period start). By value in $x$; broadcasts over `t` and `y`."""
+        t, x = self._by_value_args(t, y)
+        c = t - t_period
+        e, e_back, _, k = self._pairs(c, piece, self._period_index(t_period))
+        force = jnp.zeros_like(x)
+        for j in range(2):
+            width = self.eta + e[j] + e_back[j]
+            if self.exact:
+                g = _contact.backlash(x - e[j], width)
+            else:
+                g = _contact.smooth_backlash(x - e[j], width, self.smoothing)
+            force = force + k[j] * g
+        return force
+
     def switching_functions(self, t, y) -> Float[Array, "... 2"]:
         r"""$(h_s, h_b)$ of the mesh: $h_s = \max_j (x - e_j)$ over the pairs in mesh (positive
         while some pair is in drive contact) and $h_b = \min_j (x + \eta + e^b_j)$ (positive

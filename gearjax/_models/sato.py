@@ -158,6 +158,21 @@ class SatoModel(AbstractGearModel):
         del t, y, piece, t_period
         return mode
 
+    def mesh_force_in_piece(self, t, y, piece, t_period):
+        """The mesh force $k(t)\\,g(x, \\eta)$ with the stiffness of time piece `piece` (of the
+        period starting at `t_period`): `mesh_force` inside the piece, and at its ends the
+        piece's own one-sided limit (the rectangular law's jumps are not resolved by comparing
+        `t` with a breakpoint). By value in $x$; broadcasts over `t` and `y`."""
+        x = jnp.asarray(y)[..., 0]
+        k = _stiffness.stiffness_in_piece(self.stiffness, not self.exact,
+                                          jnp.asarray(t) - t_period, piece, self.nu,
+                                          self.t_double, self.k0, self.smoothing)
+        if self.exact:
+            g = _contact.backlash(x, self.eta)
+        else:
+            g = _contact.smooth_backlash(x, self.eta, self.smoothing)
+        return k * g
+
     def mesh_force(self, t, y):
         x = y[..., 0]
         if self.exact:
