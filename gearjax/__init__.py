@@ -48,6 +48,7 @@ from ._fit import (
     SyntheticTransmissionError as SyntheticTransmissionError,
     write_fit_report as write_fit_report,
 )
+from ._loads import LoadMeasures as LoadMeasures, load_measures as load_measures
 from ._lyapunov import lyapunov_spectrum as lyapunov_spectrum, LyapunovResult as LyapunovResult
 from ._models._base import (
     AbstractGearModel as AbstractGearModel,

@@ -7,7 +7,6 @@ trapezoid over them (error ~1e-9 here). gearjax samples far fewer points and ref
 """
 
 import diffrax
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
