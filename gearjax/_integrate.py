@@ -32,7 +32,10 @@ with no correction term (tested against finite differences of an independent int
 **Differentiation.** The solves use `diffrax.ForwardMode()`, so `jax.jacfwd` / `jax.jvp` work
 through the whole flow, events included (event times are differentiated implicitly by
 optimistix). Reverse mode (`jax.grad`) through the outer `while_loop` is not supported by JAX;
-use forward mode (the number of parameters of these models is small).
+use forward mode (the number of parameters of these models is small), or `gearjax.steady_state`,
+whose quantities carry custom JVPs with dense forward-mode Jacobians, which reverse mode can
+transpose. The segment end points are differentiated to second order, so that second
+derivatives (the monodromy matrix's derivative where a contact switch moves) are right too.
 
 Float64 is needed for the default tolerances (1e-9): call
 `jax.config.update("jax_enable_x64", True)` first.

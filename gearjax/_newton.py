@@ -16,7 +16,11 @@ product with the Jacobian `jac(y)`, computed once per evaluation by `jax.jacfwd`
 caller's own structured forward-mode Jacobian, e.g. the per-segment transition matrices of
 multiple shooting). Every optimistix solver then sees an ordinary differentiable function:
 `jax.linearize` costs one `jac` call, the linear map is transposable, and reverse-mode solvers
-work too. (Measured costs in `docs/shooting.md`, section "Newton: optimistix".)
+work too. (Measured costs in `docs/shooting.md`, section "Newton: optimistix".) The derivative
+of the solution in `args` (optimistix's `ImplicitAdjoint`) is a product with the dense
+Jacobian of the residual in the differentiated leaves of `args`, by forward mode; with the
+matrices held constant the whole JVP is linear in the tangents, so reverse mode through the
+implicit adjoint works as well (`gearjax.steady_state`, `docs/sensitivity.md`).
 
 **Convergence** is `result == successful` (optimistix's own termination: its Cauchy test on the
 step and the residual, within `max_steps`) *and* the caller's `accept(y, f)` test on the
