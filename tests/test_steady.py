@@ -105,7 +105,7 @@ def test_sato_sensitivities_against_finite_differences():
     assert np.all(np.abs(ds["d_peak"].values) > 1e-3)  # every field matters
 
 
-@pytest.mark.slow  # ~5 min; the default run keeps test_bad_arguments
+@pytest.mark.slow  # ~6-10 min; the default run keeps test_bad_arguments
 def test_muller_sensitivities_against_finite_differences():
     """Müller model with profile relief (a, b), no pitch errors (period one mesh period)."""
     model = gj.MullerModel(zeta=0.1, nu=1.2, B=0.5, B0=1.0, eta=5.0, a=2.0, b=0.2)
