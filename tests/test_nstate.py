@@ -378,6 +378,9 @@ def test_plot_branch_draws_component_two():
 # Fitting
 
 
+# slow, for the default run's 10 min on 2 cores:
+# ~33 s; tests/test_fit.py and test_user_model keep fitting in the default run
+@pytest.mark.slow
 def test_fit_recovers_a_linear_mode_parameter():
     _, true = both(zeta=0.08, nu=1.5, B=3.5, B0=1.0, eta=7.0)
     y0 = np.array([0.5, 0.0, 0.2, -0.1])

@@ -145,6 +145,8 @@ def test_sweep_with_lyapunov_every_two_periods_and_round_trip(tmp_path, engine):
         gj.sweep(model, {"nu": [1.5]}, np.zeros(2), 1, 1, lyapunov=True, n_blocks=0, **kw)
 
 
+# slow (~32 s; compile reuse, not results)
+@pytest.mark.slow
 def test_repeated_sweeps_reuse_the_compiled_runner():
     from gearjax._sweep import _make_runner
 
@@ -166,7 +168,9 @@ def test_grid_is_an_outer_product():
 
 # A long mesh period (nu = 0.5) needs more steps than the budget allows: per segment on the
 # diffrax engine, per member on the lane engine (measured: 335 steps for nu = 0.5, 109 for 3).
-@pytest.mark.parametrize("engine, budget", [("diffrax", 60), ("lanes", 200)])
+# The diffrax engine's case is slow (~31 s; the default run keeps the lane engine's).
+@pytest.mark.parametrize("engine, budget", [
+    pytest.param("diffrax", 60, marks=pytest.mark.slow), ("lanes", 200)])
 def test_failed_member_is_flagged_warned_and_not_plotted(engine, budget):
     import matplotlib.pyplot as plt
 

@@ -322,6 +322,9 @@ def test_the_grazing_curve_in_nu_and_gap_is_the_linear_amplitude(branch):
 # -- fitting ------------------------------------------------------------------------------------
 
 
+# slow, for the default run's 10 min on 2 cores:
+# ~29 s; tests/test_fit.py keeps fitting in the default run
+@pytest.mark.slow
 def test_fit_recovers_the_parameters_of_a_closed_form_record():
     # 61 noise-free samples of x over 3 periods of the period-1 response at nu = 1 (two
     # switches a period), computed by the closed form; zeta, alpha and the initial state are
