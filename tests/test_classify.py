@@ -144,9 +144,6 @@ def test_regime_label():
     assert [int(r) for r in Regime] == [0, 1, 2, 3, 4, 5]
 
 
-# slow, for the default run's 10 min on 2 cores:
-# ~27 s; the default run keeps test_run_that_settles_late_is_transient_not_quasiperiodic
-@pytest.mark.slow
 def test_transient_window_rule():
     """A periodic tail of at least n // 8 points (and two cycles) after an aperiodic start:
     TRANSIENT with the tail's period; a shorter tail is not enough; a periodic head followed
@@ -221,8 +218,9 @@ def _lorenz_np(t, y):
     return [10.0 * (y[1] - y[0]), y[0] * (28.0 - y[2]) - y[1], y[0] * y[1] - 8.0 / 3.0 * y[2]]
 
 
-# slow, for the default run's 10 min on 2 cores:
-# ~35 s; the default run keeps the paper-set chaos and the period tests
+# slow, for the default run's 10 min on 2 cores (~35 s): the default run keeps the rules on
+# synthetic exponents (test_exponent_rules_and_threshold) and tests/test_dynamic_factor.py's
+# flag of the paper's chaotic set
 @pytest.mark.slow
 def test_lorenz_is_chaotic():
     def lorenz(t, y, args):
