@@ -1,5 +1,5 @@
-"""The experiments that write docs/paper_claims.md, docs/realistic_gears.md and
-docs/bearing_regime_map.md, at a tiny size.
+"""The experiments that write docs/paper_claims.md, docs/realistic_gears.md,
+docs/bearing_regime_map.md and docs/relief_design.md, at a tiny size.
 
 Marked slow (each compiles several sweeps); `.ci/run` runs them after the default suite. The
 measures of experiments/bifurcation_curves.py (docs/bifurcation_curves.md) are checked on a
@@ -129,3 +129,55 @@ def test_bearing_regime_map_writes_its_measures(tmp_path):
     (tmp_path / "bearing_regime_map.md").unlink()
     exp.main(["--md-only", "--out", str(tmp_path)])
     assert (tmp_path / "bearing_regime_map.md").read_text() == text
+
+
+@pytest.mark.slow  # compiles the orbit gradient, a sweep and the K_v curves; ~4 min
+def test_relief_design_gradient_optimum_agrees_with_the_grid(tmp_path):
+    """experiments/relief_design.py at reduced sizes (3 speeds, a 7 x 7 grid, 20 steps): the
+    gradient optimum of the tip relief lies in the best grid cell or a neighbour and is no
+    worse; the grid's steady states are the shooting orbits; the gradient through the orbits
+    equals central differences of the objective (orbits found again)."""
+    exp = _load("relief_design")
+    assert exp.main(["--quick", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "relief_design.json").read_text())
+    v, opt = data["verdict"], data["optimum"]
+    a_axis, b_axis = np.asarray(data["grid"]["a"]), np.asarray(data["grid"]["b"])
+    J_grid = np.asarray(data["grid"]["J"])
+    # The verdict recomputed from the stored grid and optimum, not read from the script.
+    best = np.unravel_index(np.argmin(J_grid), J_grid.shape)
+    cell = (np.argmin(np.abs(a_axis - opt["a"])), np.argmin(np.abs(b_axis - opt["b"])))
+    assert max(abs(best[0] - cell[0]), abs(best[1] - cell[1])) <= 1
+    assert opt["J"] <= J_grid[best]
+    assert v["best_index"] == [int(best[0]), int(best[1])]
+    # The objective is the mean of the per-speed peaks, and the grid's J is theirs.
+    assert opt["J"] == pytest.approx(np.mean(opt["peaks"]), rel=1e-12)
+    assert np.allclose(J_grid, np.mean(data["grid"]["peaks"], axis=0), rtol=1e-12)
+    # Two routes to the same steady state: the sweep's last point against shooting.
+    assert abs(v["best_J"] - v["best_J_by_shooting"]) < 1e-6
+    assert max(data["grid"]["closure_max"]) < 1e-6
+    # The implicit gradient against central differences of J.
+    assert data["finite_difference"]["relative_error"] < 1e-4
+    # The relief helps, and the optimum stays inside the box.
+    assert opt["J"] < 0.75 * data["start_J"]
+    lo_a, hi_a = data["bounds"]["a"]
+    lo_b, hi_b = data["bounds"]["b"]
+    assert all(lo_a <= it["a"] <= hi_a and lo_b <= it["b"] <= hi_b
+               for it in data["iterations"])
+    # The K_v curves: the optimum's is lower than the start's inside the speed range of J.
+    N = np.asarray(data["curves"]["N"])
+    inside = (N >= min(data["speeds"])) & (N <= max(data["speeds"]))
+    assert np.any(inside)
+    for sweep in ("up", "down"):
+        start = np.asarray(data["curves"]["start"][sweep])
+        after = np.asarray(data["curves"]["optimum"][sweep])
+        assert np.all(after[inside] < start[inside])
+    # ISO's K_v is computed with the design's physical relief C_a = a xi_e^2 delta_ref.
+    assert data["curves"]["optimum"]["C_a_um"] == pytest.approx(
+        opt["a"] * data["scale"]["xi_e"] ** 2 * data["scale"]["delta_ref_um"], rel=1e-12)
+    assert (tmp_path / "relief_design.png").stat().st_size > 10_000
+    text = (tmp_path / "relief_design.md").read_text()
+    assert "# Profile relief by gradient" in text and f"{opt['J']:.4f}" in text
+    # The page and the figure can be rewritten from the JSON alone.
+    (tmp_path / "relief_design.md").unlink()
+    assert exp.main(["--replot", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "relief_design.md").read_text() == text
