@@ -61,6 +61,7 @@ nav:
   - Lane engine: engine.md
   - Sweeps: sweep.md
   - Periodic orbits: shooting.md
+  - Steady-state sensitivities: sensitivity.md
   - Bifurcation curves and grazing: bifurcation_curves.md
   - Lyapunov exponents: lyapunov.md
   - Fitting: fit.md

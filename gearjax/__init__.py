@@ -94,6 +94,11 @@ from ._paper import (
     PaperCase as PaperCase,
     SATO_CASES as SATO_CASES,
 )
+from ._steady import (
+    orbit_sensitivities as orbit_sensitivities,
+    steady_state as steady_state,
+    SteadyState as SteadyState,
+)
 from .plot import plot_bifurcation as plot_bifurcation, plot_map as plot_map
 from ._status import SolveFailedError as SolveFailedError, Status as Status
 

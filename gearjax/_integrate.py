@@ -115,8 +115,14 @@ def _solve(model, cfg, t0, t1, y0, args, with_event):
     # times and add the first-order terms, d y1 = Phi (d y0 - f(t0, y0) d t0) + f(t1, y1) d t1
     # (exact; the primal is unchanged since t - stop_gradient(t) = 0). Measured: diffrax's own
     # tangent with respect to t0 was off by 7e-5 once a ClipStepSizeController was involved.
+    # To second order (the terms in d t^2 vanish with their first derivative, so the primal and
+    # the first derivatives are unchanged): y(t0s) = y0 - f d + (Df f - f_t) d^2 / 2, d = t0 - t0s,
+    # which makes second derivatives (of the monodromy matrix, in a parameter or the state that
+    # moves a contact switch, i.e. a segment's start) right as well.
     t0s, t1s = jax.lax.stop_gradient(t0), jax.lax.stop_gradient(t1)
-    y0 = y0 - model.segment_vector_field(t0s, y0, *args) * (t0 - t0s)
+    d0 = t0 - t0s
+    f0, back = _field_and_rate(model, t0s, y0, args, -1.0)
+    y0 = y0 - f0 * d0 + 0.5 * back * d0**2
     sol = diffrax.diffeqsolve(
         term,
         cfg.solver,
@@ -138,8 +144,19 @@ def _solve(model, cfg, t0, t1, y0, args, with_event):
     # differentiates the interpolated state through the (implicitly differentiated) event time.
     y_end = sol.ys[-1]
     dt1 = jnp.where(sol.result == diffrax.RESULTS.event_occurred, 0.0, t1 - t1s)
-    y_end = y_end + model.segment_vector_field(t1s, y_end, *args) * dt1
+    f1, ahead = _field_and_rate(model, t1s, y_end, args, 1.0)
+    y_end = y_end + f1 * dt1 + 0.5 * ahead * dt1**2
     return eqx.tree_at(lambda q: (q.ys,), sol, (y_end[None],))
+
+
+def _field_and_rate(model, t, y, args, direction):
+    """`f(t, y)` and its derivative along the flow run in time `direction` (+1 or -1),
+    `direction f_t + Df f` (one JVP of the segment's vector field)."""
+    def field(tt, yy):
+        return model.segment_vector_field(tt, yy, *args)
+
+    f, rate = jax.jvp(field, (t, y), (jnp.full_like(t, direction), field(t, y)))
+    return f, rate
 
 
 def _period_and_piece(model, t):

@@ -157,39 +157,105 @@ class RootSolution(eqx.Module):
     residual_norm: Float[Array, ""]
 
 
-def _with_jacobian(fn, jac, static_args):
+def _with_jacobian(fn, jac, static_args, value_fn=None):
     """`fn(y, args) -> (f, aux)` whose JVP in `y` is the product with `jac(y, args)`.
 
     `args` is the array part of the caller's `args` (`static_args` the rest). A derivative
     with respect to `args` (optimistix's implicit adjoint, a user differentiating the solve)
-    is the forward-mode JVP of `fn` in `args`, evaluated only when asked for (symbolic zeros).
+    is the product with the dense Jacobian of `value_fn` (default: `fn`'s value) in the
+    perturbed leaves of `args` only (symbolic zeros tell which), computed by `jax.jacfwd`
+    when asked for. Both products are linear in the tangents with matrices computed from the
+    primals, so the JVP is transposable: reverse mode (`jax.grad`, `jax.vjp`) through the
+    implicit adjoint works although the flow (a `lax.while_loop`) has none.
     """
+    if value_fn is None:
+        def value_fn(y, a):
+            return fn(y, a)[0]
 
-    def full(y, dyn):
-        return fn(y, eqx.combine(dyn, static_args))
+    def tangent(J, y, dyn, ty, tdyn):
+        t_value = None if _is_zero(ty) else J @ ty
+        t_args = dense_tangent(lambda d: value_fn(y, eqx.combine(d, static_args)), dyn, tdyn)
+        if t_args is not None:
+            t_value = t_args if t_value is None else t_value + t_args
+        return t_value
+
+    @jax.custom_jvp
+    def attach(value, J, y, dyn):
+        # `value` = F(y) computed already; the derivative in (y, dyn) is that of F, by the
+        # same products (F is not evaluated again).
+        del J, y, dyn
+        return value
+
+    def attach_jvp(primals, tangents):
+        value, J, y, dyn = primals
+        _, _, ty, tdyn = tangents
+        t_value = tangent(J, y, dyn, ty, tdyn)
+        return value, jnp.zeros_like(value) if t_value is None else t_value
+
+    attach.defjvp(attach_jvp, symbolic_zeros=True)
 
     @jax.custom_jvp
     def f(y, dyn):
-        return full(y, dyn)
+        return fn(y, eqx.combine(dyn, static_args))
 
     def f_jvp(primals, tangents):
         y, dyn = primals
         ty, tdyn = tangents
         value, J, aux = jac(y, eqx.combine(dyn, static_args))
-        if _is_zero(ty):
+        # The matrices are held constant and the primal outputs carry their derivative through
+        # `attach`, never through `jac`'s flow: optimistix's implicit adjoint of a
+        # least-squares solve differentiates the gradient J^T F once more (its extra term
+        # (dJ) F vanishes at a root), and a derivative through the flow's `while_loop` could
+        # not be transposed. So derivatives of the solve are first order, and transposable.
+        J = jax.lax.stop_gradient(J)
+        aux = jax.tree_util.tree_map(_stop_inexact, aux)
+        value = attach(jax.lax.stop_gradient(value), J, y, dyn)
+        t_value = tangent(J, y, dyn, ty, tdyn)
+        if t_value is None:
             t_value = jnp.zeros_like(value)
-        else:
-            t_value = J @ ty
-        if not all(_is_zero(t) for t in jax.tree_util.tree_leaves(tdyn, is_leaf=_is_zero)):
-            tdyn = jax.tree_util.tree_map(
-                lambda t, p: jnp.zeros_like(p) if _is_zero(t) else t, tdyn, dyn,
-                is_leaf=_is_zero)
-            _, t_args = jax.jvp(lambda d: full(y, d)[0], (dyn,), (tdyn,))
-            t_value = t_value + t_args
         return (value, aux), (t_value, jax.tree_util.tree_map(_zero_tangent, aux))
 
     f.defjvp(f_jvp, symbolic_zeros=True)
     return f
+
+
+def _stop_inexact(x):
+    return jax.lax.stop_gradient(x) if eqx.is_inexact_array(x) else x
+
+
+def dense_tangent(fn, primal, tangent):
+    """The JVP of `fn` at `primal` along `tangent` as a product with a dense Jacobian.
+
+    `fn(primal) -> array pytree` (floating); `tangent` is `primal`'s tangent pytree, symbolic
+    zeros (`jax.custom_derivatives.SymbolicZero`) allowed. The Jacobian in the non-zero
+    leaves only is computed by `jax.jacfwd` (one forward pass with as many tangents as those
+    leaves have entries) and the result is `J @ concat(tangents)`: linear in the tangent with a
+    matrix depending on the primal only, hence transposable (reverse mode). Returns None when
+    every leaf's tangent is a symbolic zero.
+    """
+    leaves, treedef = jax.tree_util.tree_flatten(primal)
+    t_leaves = treedef.flatten_up_to(tangent) if leaves else []
+    live = [i for i, t in enumerate(t_leaves) if not _is_zero(t)
+            and jnp.issubdtype(jnp.result_type(leaves[i]), jnp.inexact)]
+    if not live:
+        return None
+    sizes = [int(jnp.size(leaves[i])) for i in live]
+    w0 = jnp.concatenate([jnp.ravel(leaves[i]) for i in live])
+
+    def of_w(w):
+        new = list(leaves)
+        start = 0
+        for i, n in zip(live, sizes, strict=True):
+            new[i] = w[start:start + n].reshape(jnp.shape(leaves[i])).astype(
+                jnp.result_type(leaves[i]))
+            start += n
+        return fn(jax.tree_util.tree_unflatten(treedef, new))
+
+    # Held constant (first order), as in `_with_jacobian`: the product stays transposable
+    # under a second differentiation.
+    J = jax.lax.stop_gradient(jax.jacfwd(of_w)(w0))
+    tw = jnp.concatenate([jnp.ravel(t_leaves[i]).astype(w0.dtype) for i in live])
+    return jax.tree_util.tree_map(lambda Jl: Jl @ tw, J)
 
 
 def _is_zero(t):
@@ -204,7 +270,8 @@ def _zero_tangent(x):
 
 
 def root_solve(fn, y0, solver, *, max_steps: int, accept: Callable, args=None,
-               has_aux: bool = False, jac: Callable | None = None) -> RootSolution:
+               has_aux: bool = False, jac: Callable | None = None,
+               value_fn: Callable | None = None) -> RootSolution:
     r"""Solve $F(y) = 0$ with an optimistix solver, forward-mode Jacobians, no exceptions.
 
     **Arguments:**
@@ -229,6 +296,9 @@ def root_solve(fn, y0, solver, *, max_steps: int, accept: Callable, args=None,
       `optx.GaussNewton`, `optx.Dogleg`: their returned point is the last evaluated one) and
       come from one more `jac` evaluation for other solvers (e.g. `optx.Newton`, whose last
       step is not evaluated).
+    - `value_fn`: optional `value_fn(y, args) -> f`, $F$ alone (no Jacobian, no aux), used
+      for the derivative in `args` (default: `fn`'s value; pass it when `fn` computes its
+      Jacobian too, so that the forward pass in `args` does not carry second derivatives).
 
     **Returns:** a `RootSolution`. Call inside `jit`; nothing is raised on failure
     (`throw=False`): read `converged` and `result`. A non-finite trial point is given an
@@ -245,25 +315,32 @@ def root_solve(fn, y0, solver, *, max_steps: int, accept: Callable, args=None,
             J, (value, aux) = jax.jacfwd(lambda yy: _dup(fn_aux(yy, a)), has_aux=True)(y)
             return value, J, aux
 
-    def safe_jac(y, a):
+    def safe_jac(y, packed):
         # A non-finite trial point (a diverged step) is not handed to `jac` (an integration
         # from NaN runs to its step limit): it has an infinite residual, a rejected trial.
+        a, y_safe = packed
         finite = jnp.all(jnp.isfinite(y))
-        value, J, aux = jac(jnp.where(finite, y, y0), a)
+        value, J, aux = jac(jnp.where(finite, y, y_safe), a)
         return jnp.where(finite, value, jnp.inf), J, aux
 
-    def safe_fn(y, a):
-        value, _, aux = safe_jac(y, a)
+    def safe_fn(y, packed):
+        value, _, aux = safe_jac(y, packed)
         return value, aux
 
-    dyn_args, static_args = eqx.partition(args, eqx.is_array)
-    f = _with_jacobian(safe_fn, safe_jac, static_args)
+    safe_value = None if value_fn is None else (lambda y, packed: value_fn(y, packed[0]))
+    # The fallback point travels in the arguments, not in a closure: a custom JVP must not
+    # close over a tracer (inside `jit`, `y0` is one; differentiating the solve failed on it).
+    packed = (args, jax.lax.stop_gradient(y0))
+    dyn_args, static_args = eqx.partition(packed, eqx.is_array)
+    f = _with_jacobian(safe_fn, safe_jac, static_args, safe_value)
     sol = optx.root_find(f, solver, y0, dyn_args, has_aux=True, max_steps=max_steps,
                          throw=False)
-    final = _final_from_state(solver, sol, y0, safe_fn, args)
+    final = _final_from_state(solver, sol, y0, safe_fn, packed)
     if final is None:
         y = jnp.where(jnp.all(jnp.isfinite(sol.value)), sol.value, y0)
-        value, J, aux = safe_jac(y, args)
+        # Not differentiated (a derivative through `jac`'s flow has no reverse mode): the
+        # returned point carries the implicit derivative, residual, Jacobian and aux do not.
+        value, J, aux = safe_jac(jax.lax.stop_gradient(y), jax.lax.stop_gradient(packed))
     else:
         y, value, J, aux = final
     ok = sol.result == optx.RESULTS.successful

@@ -169,6 +169,21 @@ def linearise(model, options, Y, periods: int, param=None, value=None, with_para
                           jnp.max(status).astype(jnp.int32))
 
 
+def shooting_residual(model, options, Y, periods: int):
+    """The multiple-shooting residual $R(Y)$ alone, flattened (no Jacobian): the function
+    whose derivative in the model's fields the implicit adjoint of `_shoot` takes."""
+    m = Y.shape[0]
+    idx = jnp.arange(m).astype(Y.dtype)
+
+    def seg(i, y):
+        span = periods * model.period
+        return _advance_to(model, _start(model, span * (i / m), y), span * ((i + 1) / m),
+                           options).y
+
+    phi = seg(idx[0], Y[0])[None] if m == 1 else jax.vmap(seg)(idx, Y)
+    return (phi - jnp.roll(Y, -1, axis=0)).reshape(-1)
+
+
 def monodromy_from_blocks(blocks):
     """$M = J_{m-1} \\cdots J_1 J_0$."""
     M = blocks[0]
@@ -267,9 +282,13 @@ def _shoot(model, options, Y0, tol, periods: int, max_iter: int, root_finder):
         value, _, aux = jac(y, args)
         return value, aux
 
+    def value_fn(y, args):
+        mod, opts = args
+        return shooting_residual(mod, opts, y.reshape(m, -1), periods)
+
     sol = root_solve(fn, Y0.reshape(-1), root_finder, max_steps=max_iter,
                      accept=lambda y, r: jnp.linalg.norm(r) <= scaled_tol(tol, y),
-                     args=(model, options), has_aux=True, jac=jac)
+                     args=(model, options), has_aux=True, jac=jac, value_fn=value_fn)
     Y = sol.value.reshape(m, -1)
     blocks, status = sol.aux
     M = monodromy_from_blocks(blocks)
