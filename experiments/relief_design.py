@@ -86,7 +86,8 @@ START = (0.0, 0.0)
 SIZES = dict(
     full=dict(speeds=(0.8, 0.9, 1.0, 1.1, 1.2), n_grid=(11, 11), steps=60, lr=0.05,
               curve=np.round(np.arange(0.2, 2.0001, 0.05), 4), transient=150, curve_transient=150),
-    quick=dict(speeds=(0.9, 1.0, 1.1), n_grid=(7, 7), steps=20, lr=0.08,
+    # The test's sizes: the same speeds and optimiser, a coarser grid, four curve speeds.
+    quick=dict(speeds=(0.8, 0.9, 1.0, 1.1, 1.2), n_grid=(7, 7), steps=60, lr=0.05,
                curve=np.array([0.5, 0.9, 1.0, 1.5]), transient=100, curve_transient=60),
 )
 SETTLE = 300          # mesh periods integrated before re-shooting when an orbit is lost
@@ -159,7 +160,7 @@ def _peak_and_gradient_steady(base, theta, guess):
     (p, ss), g = jax.value_and_grad(peak, has_aux=True)(theta)
     mu = jnp.max(jnp.abs(ss.multipliers))
     ok = ss.orbit.converged & (ss.orbit.status == 0) & (mu < 1)
-    return p, g, ss.measures.minimum, ss.orbit.y0, ok
+    return p, g, ss.measures.minimum, ss.orbit.y0, ok, ss.orbit.n_iter
 
 
 class Objective:
@@ -200,8 +201,10 @@ class Objective:
         theta = jnp.asarray(theta, jnp.float64)
         if self.backend == "steady_state":
             for attempt in range(2):
-                p, g, minimum, y0, ok = _peak_and_gradient_steady(base, theta, self.guesses[i])
+                p, g, minimum, y0, ok, n_iter = _peak_and_gradient_steady(base, theta,
+                                                                          self.guesses[i])
                 self.n_shoot += 1
+                self.newton_steps += int(n_iter)
                 if bool(ok):
                     self.guesses[i] = y0
                     return float(p), np.asarray(g), float(minimum)
@@ -243,7 +246,10 @@ def optimise(objective, steps: int, lr: float, start=START):
         if k == steps:
             break
         g_u = jnp.asarray(grad * span)      # dJ/du = dJ/dtheta * (hi - lo)
-        updates, state = opt.update(g_u, state, u)
+        # optax's bias correction raises a float to an int32 count: allowed under standard
+        # promotion, refused under the strict promotion that the tests switch on.
+        with jax.numpy_dtype_promotion("standard"):
+            updates, state = opt.update(g_u, state, u)
         u = optax.projections.projection_box(optax.apply_updates(u, updates), 0.0, 1.0)
     return record
 
@@ -444,6 +450,23 @@ def main(argv=None):
     best_it = min(record, key=lambda r: r["J"])
     optimum = (best_it["a"], best_it["b"])
 
+    cross = None
+    if backend == "steady_state" and not args.quick:
+        # The same gradients by the other route (the implicit function theorem written out).
+        t0 = time.time()
+        other = Objective(models, "implicit")
+        cross = dict(designs=[], max_peak_difference=0.0, max_gradient_difference=0.0)
+        for theta in (np.array(START, float), np.array(optimum)):
+            rows_ss = [objective.at_speed(i, theta) for i in range(len(models))]
+            rows_im = [other.at_speed(i, theta) for i in range(len(models))]
+            dp = max(abs(x[0] - y[0]) for x, y in zip(rows_ss, rows_im))
+            dg = max(float(np.max(np.abs(x[1] - y[1]))) for x, y in zip(rows_ss, rows_im))
+            cross["designs"].append(dict(theta=theta.tolist(), peak_difference=dp,
+                                         gradient_difference=dg))
+            cross["max_peak_difference"] = max(cross["max_peak_difference"], dp)
+            cross["max_gradient_difference"] = max(cross["max_gradient_difference"], dg)
+        wall["backend_cross_check"] = time.time() - t0
+
     t0 = time.time()
     a_axis = np.linspace(*BOUNDS["a"], size["n_grid"][0])
     b_axis = np.linspace(*BOUNDS["b"], size["n_grid"][1])
@@ -480,7 +503,7 @@ def main(argv=None):
         c_prime=pair.c_prime,
         iso_relief=dict(C_a_um=iso_opt_C_a, a=iso_design[0], b=0.0, J=J_iso_design,
                         peaks=peaks_iso_design.tolist()),
-        finite_difference=fd, iterations=record, optimum=dict(
+        finite_difference=fd, backend_cross_check=cross, iterations=record, optimum=dict(
             a=optimum[0], b=optimum[1], J=best_it["J"], iteration=best_it["iteration"],
             C_a_um=optimum[0] * scale["um_per_a"], peaks=best_it["peaks"],
             minima=best_it["minima"]),
@@ -619,7 +642,7 @@ def page(r) -> str:
         "highest (the curves below).",
         "- The gradient through the orbits: at each speed the orbit $y^*(\\theta)$, "
         "$\\theta = (a, b)$, solves $\\varphi_T(y^*, \\theta) = y^*$ (found by shooting, "
-        "`gj.find_periodic_orbit`, warm-started from the previous iterate's orbit), so "
+        "`gj.find_periodic_orbit`'s Newton, warm-started from the previous iterate's orbit), so "
         "$dy^*/d\\theta = -(M - I)^{-1}\\,\\partial\\varphi_T/\\partial\\theta$ with the "
         "monodromy matrix $M$, and $dK_v/d\\theta = \\partial K_v/\\partial\\theta + "
         "\\partial K_v/\\partial y\\; dy^*/d\\theta$. The peak is differentiated by Danskin's "
@@ -686,11 +709,23 @@ def page(r) -> str:
         f"({fd['finite_difference'][0]:.6f}, {fd['finite_difference'][1]:.6f}) with steps "
         f"{fd['steps'][0]:g}, {fd['steps'][1]:g} (orbits found again): relative error "
         f"{fd['relative_error']:.1e}.",
+    ]
+    cross = r.get("backend_cross_check")
+    if cross:
+        lines.append(
+            "- **Two routes to the gradient:** `gj.steady_state` (reverse mode) against the "
+            "implicit function theorem written out in the experiment (forward mode, "
+            "`--gradient implicit`), at the start and at the optimum, per speed: largest "
+            f"difference {cross['max_peak_difference']:.1e} in $K_v$ and "
+            f"{cross['max_gradient_difference']:.1e} in its gradient.")
+    lines += [
         f"- **Steady states of the grid:** the largest one-period closure "
         f"$|\\varphi_T(y) - y|$ of a member's last point, over all speeds: "
         f"{max(r['grid']['closure_max']):.1e}.",
-        f"- **Wall times** (2-core CPU, compilation included): gradient check "
+        "- **Wall times** (2-core CPU, compilation included): gradient check "
         f"{wall['finite_difference_check']:.0f} s (most of it compiling the gradient), "
+        + (f"second route {wall['backend_cross_check']:.0f} s, "
+           if "backend_cross_check" in wall else "") +
         f"optimisation {wall['optimisation']:.0f} s, brute force {wall['brute_force']:.0f} s "
         f"({len(speeds)} sweeps of {len(ga) * len(gb)} members), K_v curves "
         f"{wall['kv_curves']:.0f} s, total {wall['total']:.0f} s.",
@@ -729,11 +764,112 @@ def page(r) -> str:
     for name in ("start", "optimum", "iso_relief"):
         for label, mc, mi, xc, xi in _range_means(r, name):
             lines.append(f"| {name} | {label} | {mc:.3f} | {mi:.3f} | {xc:.3f} | {xi:.3f} |")
-    lines += ["", DISCUSSION, ""]
+    lines += ["", discussion(r), ""]
     return "\n".join(lines)
 
 
-DISCUSSION = "## Discussion\n\nTODO"
+def discussion(r) -> str:
+    """What agrees with ISO and what does not, and the limits (numbers from the report)."""
+    opt, iso_r = r["optimum"], r["iso_relief"]
+    sc = r["scale"]
+    Ns = np.asarray(r["curves"]["N"])
+    st, op, ir = (r["curves"][k] for k in ("start", "optimum", "iso_relief"))
+
+    def peak_of(c, sel):
+        up = np.asarray(c["up"])
+        i = int(np.flatnonzero(sel)[np.argmax(up[sel])])
+        return up[i], Ns[i]
+
+    N_S = r["iso_N_S"]
+    main = (Ns > N_S) & (Ns <= 1.15)
+    sub = Ns <= N_S
+    sup = Ns >= 1.5
+    k_main, n_main = peak_of(st, main | (Ns >= 0.8) & (Ns <= 1.2))
+    k_sub, n_sub = peak_of(st, sub & (Ns < 0.8))
+    iso_main = float(np.max(np.asarray(st["iso"])[main]))
+    sup_c = np.asarray(st["up"])[sup]
+    sup_i = np.asarray(st["iso"])[sup]
+    entry_um = opt["a"] * sc["um_per_a"]
+    n_hyst = sum(int(np.sum(c["hysteresis"])) for c in (st, op, ir))
+    op_iso_main = float(np.max(np.asarray(op["iso"])[main]))
+    ir_iso_main = float(np.max(np.asarray(ir["iso"])[main]))
+    ir_main, _ = peak_of(ir, main)
+    op_main, _ = peak_of(op, main)
+    op_sub, n_op_sub = peak_of(op, sub & (Ns < 0.8))
+    st_sub_at = float(np.asarray(st["up"])[int(np.argmin(np.abs(Ns - n_op_sub)))])
+    offset_um = -opt["b"] / sc["contact_ratio"] * sc["delta_ref_um"]
+    n_lower = int(np.sum((np.asarray(op["up"]) < np.asarray(st["up"]))
+                         & (np.asarray(op["down"]) < np.asarray(st["down"]))))
+    sep = (np.asarray(st["minimum_up"]) <= 0) & (Ns >= 0.8) & (Ns <= 1.2)
+    sep_text = ", ".join(f"{x:g}" for x in Ns[sep])
+    return "\n".join([
+        "## What agrees with ISO 6336-1 and what does not",
+        "",
+        f"- **Main resonance, unrelieved.** The computed $K_v$ peaks at {k_main:.2f} "
+        f"($N$ = {n_main:g}; ISO's $N_S$ = {N_S:g}); ISO's main-resonance value is "
+        f"{iso_main:.2f}, one value over $N_S < N \\le 1.15$. They differ by "
+        f"{100 * abs(k_main / iso_main - 1):.0f} %: the unrelieved palisade's stiffness jumps "
+        "between 1 and 0.6 at every change of the number of pairs in mesh, an excitation that "
+        "ISO's method B carries only through $B_k$; "
+        + (f"the teeth separate there ($K_{{min}}$ = 0 at $N$ = {sep_text})."
+           if sep_text else "the teeth stay in contact."),
+        f"- **Subcritical range.** ISO's $K_v$ grows linearly with $N$ from 1; the model shows "
+        f"a superharmonic resonance at $N \\approx$ {n_sub:g} ($K_v$ = {k_sub:.2f}: twice the "
+        "mesh frequency meets the natural frequency, excited by the second harmonic of the "
+        "mesh excitation), which the formula does not have.",
+        f"- **Supercritical range** ($N \\ge 1.5$): computed {sup_c.min():.2f} - "
+        f"{sup_c.max():.2f}, ISO {sup_i.min():.2f} - {sup_i.max():.2f}. ISO's formula value "
+        "falls below 1 here ($C_{v7} < 1$; the standard's rating limit $K_v \\ge 1$, "
+        "`design_limits=True`, is not applied to the curve); the computed $K_v$ cannot fall "
+        "below 1, since over a period of the orbit the mean load is the static load.",
+        f"- **The relief.** Both say that a relief of the order of the single-contact "
+        f"deflection ({sc['delta_ref_um'] / 0.6:.0f} µm) removes most of the dynamic load, but "
+        f"not the same relief. ISO's $K_v$ is lowest at $C_a = w/c'$ = {iso_r['C_a_um']:.0f} "
+        f"µm ($B_k = 0$; main resonance {ir_iso_main:.2f}), where the model gives "
+        f"$J$ = {iso_r['J']:.3f} and a main-resonance peak of {ir_main:.2f}. The model's "
+        f"optimum is a relief of $C_a$ = {entry_um:.0f} µm at both tips (relative to the "
+        f"linear part of the profile) with $b$ = {opt['b']:.2f}: in mesh the linear term is an "
+        f"offset $b/\\varepsilon$ between the leaving and the entering pair (they see it at "
+        f"$\\xi + 1/\\varepsilon$ and $\\xi$), here {offset_um:.0f} µm that delays the "
+        "entering pair further, the effect of a base-pitch difference between the gears or a "
+        f"profile slope deviation. It gives $J$ = {opt['J']:.3f}, where ISO, given "
+        f"$C_a$ = {entry_um:.0f} µm (ISO has no term for $b$), says {op_iso_main:.2f} in the "
+        "main resonance. ISO's $B_k$ measures the mismatch between the relief and the "
+        "single-pair deflection; in the palisade the whole transfer of the load from pair to "
+        "pair counts, and the measured optimum relieves the entering pair more (it takes up "
+        "load later along its path).",
+        f"- **After the relief** the computed curve is flat through the main resonance "
+        f"({op_main:.2f} at most there) and lower than the unrelieved one at {n_lower} of "
+        f"{Ns.size} speeds; the relieved pair keeps a superharmonic peak at $N$ = "
+        f"{n_op_sub:g} ($K_v$ = {op_sub:.2f}, against {st_sub_at:.2f} unrelieved at that "
+        "speed), moved down from $N \\approx 0.5$ (the relieved teeth share the load over a "
+        "shorter stretch of the path, so the mean mesh stiffness is lower); the objective "
+        "covered only the main resonance.",
+        "- **Up and down sweeps** "
+        + ("coincide for all three designs: at $\\zeta$ = 0.1 the periodic orbit is unique "
+           "over the range (no hysteresis band), so the objective has one value per design."
+           if n_hyst == 0 else
+           f"differ at {n_hyst} speeds (hysteresis bands; the jumps are in the JSON)."),
+        "",
+        "## Limits",
+        "",
+        "- One operating point: the relief is optimal at $T_1$ = 9000 N m and for $N$ in "
+        "the window of $J$; at part load a relief this long leaves a larger loaded "
+        "transmission error (not evaluated here).",
+        "- The peak load is not smooth: where two local maxima of $P(t)$ exchange, $K_v$ has a "
+        "kink, and the landscape has a narrow valley (the grid, figure). Adam with a decaying "
+        "step settles in it; the reported optimum is the best iterate, a local optimum, "
+        "checked against the grid but not proven global beyond it.",
+        "- The model is one degree of freedom: the shafts, bearings and housing are rigid, the "
+        "pair stiffness is constant within each contact zone (0.5 in double, 0.6 in single "
+        "contact, the rectangular law's scale), the relief is a parabola over the whole "
+        "double-contact zone (its length is not a design variable), the 5 µm harmonic "
+        "transmission error is added independently of the relief, and the damping ratio is "
+        "chosen, not measured.",
+        "- The gradient: derivatives through the orbit by the implicit function theorem, "
+        "exact for the converged orbit (the central-difference check above); the Jacobians "
+        "inside are forward mode (two design fields), so reverse mode costs the same.",
+    ])
 
 
 if __name__ == "__main__":
