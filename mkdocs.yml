@@ -74,6 +74,7 @@ nav:
       - Realistic gears: realistic_gears.md
       - Gears on flexible bearings: bearing_model.md
       - Bearing clearances and chaos: bearing_regime_map.md
+      - Profile relief by gradient: relief_design.md
   - Notebooks:
       - Orbits and continuation: notebooks/orbits_and_continuation.ipynb
       - From a gear pair: notebooks/gear_pair_to_model.ipynb
