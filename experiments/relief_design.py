@@ -689,9 +689,10 @@ def page(r) -> str:
         row("ISO's $B_k = 0$ relief", iso_r["a"], 0.0, iso_r["J"], iso_r["peaks"]),
         "",
         f"- **J before / after:** {it0['J']:.4f} → {opt['J']:.4f} "
-        f"({100 * (1 - opt['J'] / it0['J']):.1f} % lower), in {opt['iteration']} of {n_it} "
-        f"iterations ({cnt['shooting_solves']} shooting solves, {cnt['newton_steps']} Newton "
-        f"steps in all, {cnt['settles']} re-settled orbits).",
+        f"({100 * (1 - opt['J'] / it0['J']):.1f} % lower); the best iterate is number "
+        f"{opt['iteration']} of {n_it}. The whole run (checks included) took "
+        f"{cnt['shooting_solves']} shooting solves, {cnt['newton_steps']} Newton steps, and "
+        f"{cnt['settles']} orbits lost and re-settled.",
         f"- **Against the grid:** the best node is $(a, b) = ({v['best_a']:g}, {v['best_b']:g})$ "
         f"with $J = {v['best_J']:.4f}$ (the same node through shooting: "
         f"{v['best_J_by_shooting']:.6f}, a difference of "

@@ -131,9 +131,9 @@ def test_bearing_regime_map_writes_its_measures(tmp_path):
     assert (tmp_path / "bearing_regime_map.md").read_text() == text
 
 
-@pytest.mark.slow  # compiles the orbit gradient, a sweep and the K_v curves; ~4 min
+@pytest.mark.slow  # compiles the orbit gradient, a sweep and the K_v curves; ~5 min
 def test_relief_design_gradient_optimum_agrees_with_the_grid(tmp_path):
-    """experiments/relief_design.py at reduced sizes (3 speeds, a 7 x 7 grid, 20 steps): the
+    """experiments/relief_design.py at reduced sizes (a 7 x 7 grid, four curve speeds): the
     gradient optimum of the tip relief lies in the best grid cell or a neighbour and is no
     worse; the grid's steady states are the shooting orbits; the gradient through the orbits
     equals central differences of the objective (orbits found again)."""
