@@ -76,6 +76,7 @@ nav:
       - Gears on flexible bearings: bearing_model.md
       - Bearing clearances and chaos: bearing_regime_map.md
       - K_v beside ISO 6336-1: dynamic_factor_iso.md
+      - Profile relief by gradient: relief_design.md
   - Notebooks:
       - Orbits and continuation: notebooks/orbits_and_continuation.ipynb
       - From a gear pair: notebooks/gear_pair_to_model.ipynb
