@@ -513,7 +513,11 @@ class MullerModel(AbstractGearModel):
     def mesh_force(self, t, y) -> Float[Array, "..."]:
         t, x = self._by_value_args(t, y)
         m_float, c, piece = self._period_piece(t)
-        e, e_back, _, k = self._pairs(c, piece, m_float.astype(jnp.int32))
+        return self._palisade_force(x, c, piece, m_float.astype(jnp.int32))
+
+    def _palisade_force(self, x, c, piece, period_index):
+        r"""$\sum_j F_j$ of the pairs in mesh in `piece` at the time `c` into the period."""
+        e, e_back, _, k = self._pairs(c, piece, period_index)
         force = jnp.zeros_like(x)
         for j in range(2):
             width = self.eta + e[j] + e_back[j]
@@ -530,17 +534,7 @@ class MullerModel(AbstractGearModel):
         its ends the piece's own one-sided limit (the pair stiffness jumps at $t_{II}$ and at the
         period start). By value in $x$; broadcasts over `t` and `y`."""
         t, x = self._by_value_args(t, y)
-        c = t - t_period
-        e, e_back, _, k = self._pairs(c, piece, self._period_index(t_period))
-        force = jnp.zeros_like(x)
-        for j in range(2):
-            width = self.eta + e[j] + e_back[j]
-            if self.exact:
-                g = _contact.backlash(x - e[j], width)
-            else:
-                g = _contact.smooth_backlash(x - e[j], width, self.smoothing)
-            force = force + k[j] * g
-        return force
+        return self._palisade_force(x, t - t_period, piece, self._period_index(t_period))
 
     def switching_functions(self, t, y) -> Float[Array, "... 2"]:
         r"""$(h_s, h_b)$ of the mesh: $h_s = \max_j (x - e_j)$ over the pairs in mesh (positive
