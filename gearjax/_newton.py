@@ -227,7 +227,7 @@ def _stop_inexact(x):
     return jax.lax.stop_gradient(x) if eqx.is_inexact_array(x) else x
 
 
-def dense_tangent(fn, primal, tangent):
+def dense_tangent(fn, primal, tangent, *, with_value: bool = False):
     """The JVP of `fn` at `primal` along `tangent` as a product with a dense Jacobian.
 
     `fn(primal) -> array pytree` (floating); `tangent` is `primal`'s tangent pytree, symbolic
@@ -235,7 +235,8 @@ def dense_tangent(fn, primal, tangent):
     leaves only is computed by `jax.jacfwd` (one forward pass with as many tangents as those
     leaves have entries) and the result is `J @ concat(tangents)`: linear in the tangent with a
     matrix depending on the primal only, hence transposable (reverse mode). Returns None when
-    every leaf's tangent is a symbolic zero.
+    every leaf's tangent is a symbolic zero; with `with_value`, `(fn(primal), tangent)` from the
+    same forward pass.
     """
     leaves, treedef = jax.tree_util.tree_flatten(primal)
     t_leaves = treedef.flatten_up_to(tangent) if leaves else []
@@ -253,13 +254,16 @@ def dense_tangent(fn, primal, tangent):
             new[i] = w[start:start + n].reshape(jnp.shape(leaves[i])).astype(
                 jnp.result_type(leaves[i]))
             start += n
-        return fn(jax.tree_util.tree_unflatten(treedef, new))
+        out = fn(jax.tree_util.tree_unflatten(treedef, new))
+        return out, out
 
+    J, value = jax.jacfwd(of_w, has_aux=True)(w0)
     # Held constant (first order), as in `_with_jacobian`: the product stays transposable
     # under a second differentiation.
-    J = jax.lax.stop_gradient(jax.jacfwd(of_w)(w0))
+    J = jax.lax.stop_gradient(J)
     tw = jnp.concatenate([jnp.ravel(t_leaves[i]).astype(w0.dtype) for i in live])
-    return jax.tree_util.tree_map(lambda Jl: Jl @ tw, J)
+    out = jax.tree_util.tree_map(lambda Jl: Jl @ tw, J)
+    return (value, out) if with_value else out
 
 
 def _is_zero(t):

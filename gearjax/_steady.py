@@ -42,7 +42,7 @@ from ._custom_types import Array
 from ._integrate import FlowState, FlowStats, _resolve, check_count
 from ._loads import LoadMeasures, _measure
 from ._models._base import checked_model
-from ._newton import _is_zero
+from ._newton import dense_tangent
 from ._options import IntegrationOptions, merge_options
 from ._shooting import (
     PeriodicOrbit,
@@ -91,31 +91,12 @@ def dense_jvp(fn, y, model):
         return fn(y, eqx.combine(dyn, static))
 
     def f_jvp(primals, tangents):
-        y, dyn = primals
-        ty, tdyn = tangents
-        leaves, treedef = jax.tree_util.tree_flatten((y, dyn))
-        t_leaves = treedef.flatten_up_to((ty, tdyn))
-        live = [i for i, t in enumerate(t_leaves) if not _is_zero(t)]
-        if not live:
-            value = f(y, dyn)
+        out = dense_tangent(lambda p: fn(p[0], eqx.combine(p[1], static)), primals, tangents,
+                            with_value=True)
+        if out is None:
+            value = f(*primals)
             return value, jax.tree_util.tree_map(jnp.zeros_like, value)
-        sizes = [int(jnp.size(leaves[i])) for i in live]
-        w0 = jnp.concatenate([jnp.ravel(leaves[i]) for i in live])
-
-        def of_w(w):
-            new = list(leaves)
-            start = 0
-            for i, n in zip(live, sizes, strict=True):
-                new[i] = w[start:start + n].reshape(jnp.shape(leaves[i]))
-                start += n
-            yy, dd = jax.tree_util.tree_unflatten(treedef, new)
-            out = fn(yy, eqx.combine(dd, static))
-            return out, out
-
-        J, value = jax.jacfwd(of_w, has_aux=True)(w0)
-        J = jax.lax.stop_gradient(J)
-        tw = jnp.concatenate([jnp.ravel(t_leaves[i]) for i in live])
-        return value, jax.tree_util.tree_map(lambda Jl: Jl @ tw, J)
+        return out
 
     f.defjvp(f_jvp, symbolic_zeros=True)
     return f(y, dyn)
