@@ -179,21 +179,20 @@ class GearBearingModel(AbstractPiecewiseModel):
         r"""The elastic mesh load $k(t)\,g(\delta, \eta)$ (as `SatoModel.mesh_force`, of the mesh
         deflection $\delta$; without the damping term $2\zeta\delta'$), by value, broadcasting
         over `t` and `y` (shape `(..., 6)`). Negative: contact on the back flank."""
-        delta, _ = self.mesh_deflection(y)
-        if self.exact:
-            g = _contact.backlash(delta, self.eta)
-        else:
-            g = _contact.smooth_backlash(delta, self.eta, self.smoothing)
-        return self.mesh_stiffness(t) * g
+        return self._load(self.mesh_stiffness(t), self.mesh_deflection(y)[0])
 
     def mesh_force_in_piece(self, t, y, piece, t_period):
         """`mesh_force` with the stiffness of time piece `piece` (of the period starting at
         `t_period`): the piece's own one-sided limit at its ends (see
         `SatoModel.mesh_force_in_piece`). Broadcasts over `t` and `y`."""
-        delta, _ = self.mesh_deflection(y)
         k = _stiffness.stiffness_in_piece(self.stiffness, not self.exact,
                                           jnp.asarray(t) - t_period, piece, self.nu,
                                           self.t_double, self.k0, self.smoothing)
+        return self._load(k, self.mesh_deflection(y)[0])
+
+    def _load(self, k, delta):
+        r"""$k\,g(\delta, \eta)$ by value (exact or smoothed backlash) of the mesh deflection:
+        `mesh_force` and `mesh_force_in_piece` differ only in how they take the stiffness."""
         if self.exact:
             g = _contact.backlash(delta, self.eta)
         else:

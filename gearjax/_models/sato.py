@@ -163,20 +163,19 @@ class SatoModel(AbstractGearModel):
         period starting at `t_period`): `mesh_force` inside the piece, and at its ends the
         piece's own one-sided limit (the rectangular law's jumps are not resolved by comparing
         `t` with a breakpoint). By value in $x$; broadcasts over `t` and `y`."""
-        x = jnp.asarray(y)[..., 0]
         k = _stiffness.stiffness_in_piece(self.stiffness, not self.exact,
                                           jnp.asarray(t) - t_period, piece, self.nu,
                                           self.t_double, self.k0, self.smoothing)
+        return self._load(k, jnp.asarray(y)[..., 0])
+
+    def mesh_force(self, t, y):
+        return self._load(self.mesh_stiffness(t), y[..., 0])
+
+    def _load(self, k, x):
+        r"""$k\,g(x, \eta)$ by value (exact or smoothed backlash): `mesh_force` and
+        `mesh_force_in_piece` differ only in how they take the stiffness $k$."""
         if self.exact:
             g = _contact.backlash(x, self.eta)
         else:
             g = _contact.smooth_backlash(x, self.eta, self.smoothing)
         return k * g
-
-    def mesh_force(self, t, y):
-        x = y[..., 0]
-        if self.exact:
-            g = _contact.backlash(x, self.eta)
-        else:
-            g = _contact.smooth_backlash(x, self.eta, self.smoothing)
-        return self.mesh_stiffness(t) * g

@@ -98,8 +98,8 @@ MUTATIONS = (
     Mutation(
         "dynamic-load-by-value",
         "gearjax/_models/sato.py",
-        (("return self.mesh_stiffness(t) * g", "return 1.01 * self.mesh_stiffness(t) * g"),),
-        "the dynamic load P = k g (post-processing) 1 % high",
+        (("        return k * g\n", "        return 1.01 * k * g\n"),),
+        "the dynamic load P = k g (post-processing, mesh_force and mesh_force_in_piece) 1 % high",
         first=("tests/test_model_terms.py",),
     ),
     Mutation(
