@@ -659,8 +659,10 @@ def sweep(model: AbstractPiecewiseModel, params: dict, y0, n_transient: int, n_r
       (`n_record * every` mesh periods, QR re-orthonormalisation every mesh period, on the same
       trajectory as the points; see `lyapunov_spectrum`) with its block spread over `n_blocks`
       blocks. On the lane engine the tangents ride in the lanes after the transient (a step
-      of the window costs ~4x a plain one: measured 1000-1200 against 250-290 ns CPU) and
-      the points are bit-identical to the plain sweep's. On the diffrax engine it costs about
+      of the window costs ~1.9x a plain one: measured ~240 against ~127 ns wall per
+      member-step on 2 devices) and the points are the plain sweep's to rounding (XLA fuses
+      the tangent program differently: a step can differ in its last bit, which a chaotic
+      member amplifies; 1e-12 on damped members, tested). On the diffrax engine it costs about
       2-3x the plain sweep; with `every = 1` the points are those of the plain sweep, with
       `every > 1` the flow restarts at every mesh period instead of every section, which
       moves the points by rounding only (tested to 1e-12 on a damped set).

@@ -342,3 +342,72 @@ def test_batched_poincare_runs_on_the_lane_engine_and_matches_the_reference():
     failed = gj.poincare(gj.SatoModel(nu=0.5, **LIT), np.array([[0.0, 0.0]]), 1, 2,
                          max_steps=60, throw=False)
     assert int(failed.status[0]) == gj.Status.MAX_STEPS and np.all(np.isnan(failed.ys))
+
+
+def _linearized_tangent_step(cfg, static, args, leaves, s):
+    """The tangent of one lane step by `jax.linearize` of the whole step (what the engine did
+    before its variational step was written out), synchronised to the new time."""
+    from gearjax._engine import _loop
+
+    def prim_y(y):
+        out = _loop._lane_step(cfg, static, *args, leaves, eqx.tree_at(lambda z: z.y, s, y))
+        return (out.t, out.y), out
+
+    _, lin, new = jax.linearize(prim_y, s.y, has_aux=True)
+    dt, dy = jax.vmap(lin, in_axes=1, out_axes=(0, 1))(s.dy)
+    model = eqx.combine(leaves, static)
+    vf, _ = _loop._model_fns(static, cfg)
+    f_new = vf(leaves, new.t, new.y, new.mode, new.piece, new.m.astype(s.y.dtype) * model.period)
+    return dy - f_new[:, None] * dt[None, :]
+
+
+@pytest.mark.parametrize("which", ["sato", "muller"])
+def test_written_out_tangent_step_equals_linearize_of_the_lane_step(which):
+    # The Lyapunov lanes (Tsit5) propagate the tangents by the step's variational equation,
+    # written out: stage tangents, the dense output's tangent at a located switch and the
+    # switch time's implicit-function tangent. Against jax.linearize of the whole lane step,
+    # step by step from the same states, over steps with and without contact switches
+    # (chaotic Fig. 1 members; the Muller model with pitch errors and profile terms, four
+    # conditions). A perturbed tangent basis, so that both columns and their mixing count.
+    import functools
+
+    from gearjax._engine import _loop, _method
+
+    n = 32
+    if which == "sato":
+        models = _models(np.linspace(1.2, 1.6, n))
+    else:
+        models = batch_models(
+            gj.MullerModel(**dict(MULLER_SETS["fig8"], a=0.3, b=0.1,
+                                  pitch_errors=(0.0, 0.3, -0.2, 0.1))),
+            {"nu": np.linspace(1.3, 2.0, n)})
+    leaves, static = eqx.partition(models, eqx.is_array)
+    meth = _method.method_of(diffrax.Tsit5())
+    cfg = _loop._Config(method=meth, rtol=1e-9, atol=1e-9, n_record=2, every=1, lanes=n,
+                        fast_trig=True, window=10**6, n_blocks=1, block_size=10**6)
+    s = jax.vmap(functools.partial(_loop._lane_init, cfg, static, 0.0))(
+        leaves, jnp.arange(n, dtype=jnp.int32), jnp.zeros((n, 2)))
+    basis = jnp.broadcast_to(jnp.array([[1.0, 0.3], [-0.2, 1.0]]), (n, 2, 2))
+    s = eqx.tree_at(lambda q: (q.dy, q.lsum, q.lblk), s,
+                    (basis, jnp.zeros((n, 2)), jnp.zeros((n, 1, 2))),
+                    is_leaf=lambda x: x is None)
+    args = (0.0, 0, 10**6, 10**9)  # t0, n_transient, stop, max_steps: never done
+    # lyap_start beyond the run: no re-orthonormalisation, the raw step tangents compare.
+    new_step = jax.jit(jax.vmap(functools.partial(_loop._lane_step_tangent, cfg, static, *args,
+                                                  10**8)))
+    lin_step = jax.jit(jax.vmap(functools.partial(_linearized_tangent_step, cfg, static, args)))
+    plain = jax.jit(jax.vmap(functools.partial(_loop._lane_step, cfg, static, *args)))
+    worst, worst_event, n_event = 0.0, 0.0, 0
+    for _ in range(600):
+        s = eqx.tree_at(lambda q: q.dy, s, basis)
+        got, want = np.asarray(new_step(leaves, s).dy), np.asarray(lin_step(leaves, s))
+        nxt = plain(leaves, s)
+        rel = np.max(np.abs(got - want), axis=(1, 2)) / (1 + np.max(np.abs(want), axis=(1, 2)))
+        ev = np.asarray(nxt.n_ev) > np.asarray(s.n_ev)
+        worst = max(worst, float(rel.max()))
+        if ev.any():
+            n_event += int(ev.sum())
+            worst_event = max(worst_event, float(rel[ev].max()))
+        s = nxt
+    assert n_event > 50
+    assert worst < 1e-11 and worst_event < 1e-11

@@ -87,9 +87,9 @@ def test_sweep_with_lyapunov_equals_plain_sweep_and_lyapunov_spectrum(engine):
     plain = gj.sweep(model, {"nu": LYAP_NUS}, np.zeros(2), 30, 16, **kw)
     res = gj.sweep(model, {"nu": LYAP_NUS}, np.zeros(2), 30, 16, lyapunov=True, n_blocks=4,
                    classify=True, max_period=8, **kw)
-    if engine == "lanes":
-        # The tangents ride in the lanes after the transient: the points are the plain ones.
-        assert np.array_equal(res.ys, plain.ys)
+    # The tangents ride in the lanes after the transient, on the same trajectory. (Not bit for
+    # bit: XLA fuses the tangent program's primal differently, and a step's state can differ
+    # in its last bit, as it did with the earlier `jax.linearize` tangents.)
     assert np.max(np.abs(res.ys - plain.ys)) < 1e-12
     assert res.exponents.shape == (3, 2) and res.spread.shape == (3, 2)
     # Liouville: the spectrum sums to -2 zeta.

@@ -24,6 +24,7 @@ See `docs/engine.md` for the design and the measurements behind it. In short:
   batch neighbours (tested bit for bit).
 """
 
+import concurrent.futures
 import functools
 
 import equinox as eqx
@@ -260,9 +261,11 @@ def _locate(g_dg, a0, ga, b0, gb, n_iter):
     return th, b - a
 
 
-def _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, s: _Lanes):
+def _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, s: _Lanes,
+               with_aux=False):
     """One fused step of one lane; returns the new lane state (a section point reached is put
-    in the lane's next free slot).
+    in the lane's next free slot). With `with_aux`, also the step's record that
+    `_y_tangent_step` needs: `(new, aux)`.
 
     Written without reductions or gathers over the small static axes (state components, event
     conditions, pieces): under vmap each of those ends an XLA fusion, and the loop's cost is
@@ -297,12 +300,15 @@ def _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, s: _
         return cfg.atol + cfg.rtol * jnp.abs(z)
 
     f0 = f(s.t, s.y)
-    y1, err, fs, newton_ok = _method.rk_step(meth, f, s.t, s.y, h, f0, scale_fn)
+    y1, err, fs, newton_ok, zs = _method.rk_step(meth, f, s.t, s.y, h, f0, scale_fn)
     f1 = fs[-1] if meth.last_stage_is_solution else f(s.t + h, y1)
     # Materialise the step once: otherwise XLA duplicates the (cheap, elementwise) stage chain
     # into every fusion that reads it (measured: 4x the multiplies of the jaxpr, 2 us per
-    # lane-iteration).
-    y1, err, fs, f1, newton_ok = _materialize((y1, err, fs, f1, newton_ok))
+    # lane-iteration). The stage points too, which the tangent step reads: stored values
+    # shared by the primal and the tangent, so that the primal's fusions (and their rounding)
+    # are the same with and without tangents.
+    y1, err, fs, f1, newton_ok, zs = _materialize((y1, err, fs, f1, newton_ok, zs[1:]))
+    zs = [s.y] + list(zs)
     scaled = _method.max_over(jnp.abs(err) / _scale(cfg, s.y, y1))
     finite = _method.all_finite(y1) & jnp.isfinite(scaled)
     scaled = jnp.where(finite & newton_ok, scaled, jnp.inf)
@@ -432,6 +438,7 @@ def _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, s: _
         for k in range(n_ev):
             others_ok = others_ok & ((k == j_star) | (sg(g_fin[k]) >= 0) | (g0[k] <= 0))
         event, theta_e, event_ok = any_flag, th, converged
+        ev_aux = dict(at_start=at_start, dgt=sg(dgt), j_star=j_star)
         # A location that did not converge is retried on a step half as long (the dense
         # output is then closer to linear); only on a vanishing step is it a failure.
         retry = any_flag & ~converged & (jnp.abs(h) > 1e-9 * period)
@@ -529,7 +536,78 @@ def _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, s: _
                  mode, h_next, h_save, pending_new, status.astype(jnp.int32), n_acc, n_rej,
                  n_evt, done, buf, buf_idx, n_buf, s.dt, s.dy, s.dh, s.lsum, s.lblk)
     # Lanes that are done keep their state.
-    return jax.tree_util.tree_map(lambda old, nw: jnp.where(s.done, old, nw), s, new)
+    new = jax.tree_util.tree_map(lambda old, nw: jnp.where(s.done, old, nw), s, new)
+    if not with_aux:
+        return new
+    aux = dict(h=sg(h), zs=zs, coeffs=coeffs, tp=tp, move=move, event=event,
+               theta=sg(theta_e))
+    if n_ev > 0:
+        aux.update(ev_aux)
+    return new, aux
+
+
+def _y_tangent_step(cfg, model_static, leaves, s: _Lanes, new: _Lanes, aux):
+    """The tangents of y (columns of `s.dy`) through one step of a method that continues from
+    its dense output at a located switch (`not redo_events`), synchronised to the fixed time
+    `new.t`: the step's variational equation written out.
+
+    In y-only tangent mode the step's start time and size carry no tangent (the proposals are
+    under `stop_gradient`; a clipped step ends on a fixed breakpoint). Then, with `dK_i` the
+    tangents of the stage derivatives, `dK_i = J(t_i, Y_i) (dy0 + h sum_j a_ij dK_j)`:
+
+    - a rejected step (or a lane that is done) keeps `dy0`;
+    - an accepted step without a switch gives `dy0 + h sum_i b_i dK_i`;
+    - a step ending on a located switch at `theta` gives the dense output's tangent there plus
+      the located time's: `d theta = -(grad g . dy(theta)) / g'(theta)` (the implicit-function
+      tangent, zero for a switch at the step's start), `t_new = t + theta h`, and the state at
+      the fixed time `t_new` is perturbed by `dy(theta) + d theta (y_theta(theta) - h f_new)`.
+
+    These are the tangents `jax.linearize` of `_lane_step` gave (the same formulas, tested
+    against it and against `lyapunov_spectrum`), at a fraction of the cost.
+    """
+    meth = cfg.method
+    vf, conds = _model_fns(model_static, cfg)
+    h, tp = aux["h"], aux["tp"]
+    n_ev = eqx.combine(leaves, model_static).n_events
+    ys = aux["zs"]
+    theta = aux["theta"]
+    if n_ev > 0:
+        # The located switch's time and state are the new ones where a switch was taken
+        # (elsewhere unused): read from the primal, not recomputed, so the tangent shares no
+        # computation with the primal's fusions.
+        t_e, y_e = new.t, new.y
+        # d/dtheta of the dense output at theta.
+        cs = aux["coeffs"]
+        acc = len(cs) * cs[-1]
+        for p in range(len(cs) - 1, 0, -1):
+            acc = p * cs[p - 1] + theta * acc
+        y_th = acc
+        f_new = vf(leaves, new.t, new.y, new.mode, new.piece,
+                   new.m.astype(s.y.dtype) * eqx.combine(leaves, model_static).period)
+        slope = y_th - h * f_new
+        j_star, dgt = aux["j_star"], aux["dgt"]
+        dgt = jnp.where(dgt == 0, 1.0, dgt)
+
+    def column(dy0):
+        dks = []
+        for i in range(meth.stages):
+            inc = _method._comb(meth.a[i][:i], dks)
+            dyi = dy0 if inc is None else dy0 + h * inc
+            ti = s.t + meth.c[i] * h
+            dks.append(jax.jvp(lambda y, ti=ti: vf(leaves, ti, y, s.mode, s.piece, tp),
+                               (ys[i],), (dyi,))[1])
+        dy1 = dy0 + h * _method._comb(meth.b, dks)
+        if n_ev > 0:
+            dcs = [h * _method._comb(tuple(_method._TSIT5_W[:, p]), dks) for p in range(4)]
+            dye = _method.dense_eval(dy0, dcs, theta)
+            dg = jax.jvp(lambda y: conds(leaves, t_e, y, s.mode, s.piece, tp), (y_e,),
+                         (dye,))[1]
+            dth = jnp.where(aux["at_start"], 0.0,
+                            -_select(j_star, [dg[k] for k in range(n_ev)]) / dgt)
+            dy1 = jnp.where(aux["event"], dye + dth * slope, dy1)
+        return jnp.where(aux["move"] & ~s.done, dy1, dy0)
+
+    return jax.vmap(column, in_axes=1, out_axes=1)(s.dy)
 
 
 def _orthonormalize(dy):
@@ -562,18 +640,12 @@ def _lane_step_tangent(cfg, model_static, t0, n_transient, stop, max_steps, lyap
         # tangent of t or h is carried, and the stages need no t-derivatives of the forcing
         # and the stiffness (measured: 1650 -> 1000-1200 ns CPU per member-step of the
         # tangent stage, 256 members, one device, Tsit5; exponents equal to 1e-8).
-        def prim_y(y):
-            q = eqx.tree_at(lambda z: z.y, s, y)
-            out = _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, q)
-            return (out.t, out.y), out
-
-        _, lin_y, new_full = jax.linearize(prim_y, s.y, has_aux=True)
-        dt_n, dy_n = jax.vmap(lin_y, in_axes=1, out_axes=(0, 1))(s.dy)
-        vf, _ = _model_fns(model_static, cfg)
-        model = eqx.combine(leaves, model_static)
-        f_new = vf(leaves, new_full.t, new_full.y, new_full.mode, new_full.piece,
-                   new_full.m.astype(s.y.dtype) * model.period)
-        dy = dy_n - f_new[:, None] * dt_n[None, :]
+        # The tangent of the step is written out (`_y_tangent_step`) rather than obtained
+        # by `jax.linearize` of the whole lane step, whose linearised decision machinery
+        # (graze detection, bracketing, selects) cost ~4x a plain step.
+        new_full, aux = _lane_step(cfg, model_static, t0, n_transient, stop, max_steps,
+                                   leaves, s, with_aux=True)
+        dy = _y_tangent_step(cfg, model_static, leaves, s, new_full, aux)
         dt, dh = s.dt, s.dh
     else:
         # A re-step onto a located switch carries the switch time in its step size: the
@@ -816,19 +888,26 @@ def _execute(cfg, static, leaves, y0, scalars, start, devices, period):
         # Under a transformation (jit, jvp): one sharded program.
         return unpermute(_sharded_runner(cfg, static, devices)(
             leaves_q, y0_q, jnp.asarray(n_valid), *scalars, start_q))
-    # Concrete inputs: one asynchronous call per device, which run concurrently (measured: a
-    # shard_map over two CPU host devices ran the two engines one after the other).
-    outs = []
-    for d, dev in enumerate(devices):
+    # Concrete inputs: one call per device, each dispatched and waited for by its own host
+    # thread. (Measured on a 2-core CPU: asynchronous calls on two host devices issued from
+    # one thread ran one after the other, 0.97 s against 0.48 s for one device's share; from
+    # two threads they ran side by side, 0.54 s. A shard_map over the two devices ran them
+    # one after the other too.) Each device's program is also compiled in its own thread.
+    def one(d):
+        dev = devices[d]
         part = slice(d * per, (d + 1) * per)
 
-        def put(tree, part=part, dev=dev):
+        def put(tree):
             return jax.device_put(jax.tree_util.tree_map(lambda a: a[part], tree), dev)
 
-        outs.append(_run(cfg, static, put(leaves_q), put(y0_q),
-                         jax.device_put(jnp.int32(n_valid[d]), dev),
-                         *jax.device_put(scalars, dev), put(start_q)))
-    out = jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *outs)
+        res = _run(cfg, static, put(leaves_q), put(y0_q),
+                   jax.device_put(jnp.int32(n_valid[d]), dev),
+                   *jax.device_put(scalars, dev), put(start_q))
+        return jax.tree_util.tree_map(np.asarray, res)
+
+    with concurrent.futures.ThreadPoolExecutor(n_dev) as pool:
+        outs = list(pool.map(one, range(n_dev)))
+    out = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
     return unpermute(out)
 
 

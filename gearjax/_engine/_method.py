@@ -164,11 +164,13 @@ def _comb(coeffs, fs):
 def rk_step(method: Method, f, t, y0, h, f0, scale_fn):
     """One step of `method` for `y' = f(t, y)` from `(t, y0)` with step `h` and `f0 = f(t, y0)`.
 
-    Returns `(y1, y_error, stages, ok)`: the stage derivatives (a list of `s` arrays; not
-    stacked, which under vmap costs transposes) and, for implicit
-    methods, whether every stage's Newton iteration converged.
+    Returns `(y1, y_error, stages, ok, points)`: the stage derivatives (a list of `s` arrays;
+    not stacked, which under vmap costs transposes), for implicit methods whether every
+    stage's Newton iteration converged, and the stage points at which the derivatives were
+    evaluated (`stages[i] = f(t + c_i h, points[i])`).
     """
     fs = [f0]
+    zs = [y0]
     ok = jnp.ones((), bool)
     s = method.stages
     n = y0.shape[0]
@@ -180,6 +182,7 @@ def rk_step(method: Method, f, t, y0, h, f0, scale_fn):
         base = y0 if inc is None else y0 + h * inc
         if not method.implicit:
             fs.append(f(ti, base))
+            zs.append(base)
             continue
         gamma = method.a[i][i]
         pinc = _comb(method.a_predictor[i][:i], fs)
@@ -200,9 +203,10 @@ def rk_step(method: Method, f, t, y0, h, f0, scale_fn):
         # Converged when the last Newton correction is small against the tolerance scale.
         ok = ok & (max_over(jnp.abs(dz) / scale_fn(z)) < 1e-3) & all_finite(z)
         fs.append(f(ti, z))
+        zs.append(z)
     y1 = y0 + h * _comb(method.b, fs)
     err = h * _comb(method.b_error, fs)
-    return y1, err, fs, ok
+    return y1, err, fs, ok, zs
 
 
 def _matvec(A, x):
