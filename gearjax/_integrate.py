@@ -54,6 +54,7 @@ import optimistix as optx
 
 from ._custom_types import Array, Float, Int
 from ._models._base import AbstractPiecewiseModel, checked_model
+from ._models._base import period_and_piece as _period_and_piece
 from ._options import IntegrationOptions, _Config, merge_options
 from ._options import check_count as check_count  # re-exported: _sweep, _classify, _engine
 from ._options import check_tolerance as check_tolerance
@@ -160,20 +161,6 @@ def _field_and_rate(model, t, y, args, direction):
 
     f, rate = jax.jvp(field, (t, y), (jnp.full_like(t, direction), field(t, y)))
     return f, rate
-
-
-def _period_and_piece(model, t):
-    """Index of the mesh period containing `t` and the piece of that period, robust at edges."""
-    period = model.period
-    offsets = model.piece_offsets()
-    tol = 64 * jnp.finfo(t.dtype).eps * jnp.maximum(jnp.abs(t), period)
-    m = jnp.floor(t / period)
-    # Snap onto a period start when within rounding of it.
-    m = jnp.where(t - m * period >= period - tol, m + 1, m)
-    m = jnp.where(t - m * period < -tol, m - 1, m)
-    c = t - m * period
-    piece = jnp.sum((c + tol) >= offsets[1:-1]).astype(jnp.int32)
-    return m, piece
 
 
 class _LoopState(eqx.Module):

@@ -61,10 +61,10 @@ def test_equals_sato_on_the_chaotic_fig3_set_over_10_periods():
 
 
 def test_sampling_on_period_starts():
-    # Flow calls that end on t = nT: the integrator does not call enter_piece there unless the
-    # end time equals its breakpoint bit for bit; the next call starts with a stale mode, which
-    # the model detects and integrates by value over the short piece [0, 1e-6 T) only
-    # (measured 3e-13; without the short piece, by value up to t_II: 1e-9).
+    # Flow calls that end on t = nT, which differs from the breakpoint m T + T in its last
+    # bits: the integrator steps onto the breakpoint (within rounding of t1) and calls
+    # enter_piece there, so the next call does not start the period with the previous period's
+    # mode. (The model once needed a parity bit and a short first piece for this.)
     muller = MullerModel(**SWITCHING)
     sato = gj.SatoModel(**SWITCHING, stiffness="rectangular")
     ts = section_times(SWITCHING, 50)

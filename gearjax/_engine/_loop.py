@@ -34,7 +34,8 @@ import numpy as np
 from jax import lax
 
 from .._custom_types import Array, Float, Int
-from .._integrate import _period_and_piece, check_count, check_tolerance
+from .._integrate import check_count, check_tolerance
+from .._models._base import period_and_piece as _period_and_piece
 from .._status import Status
 from . import _method
 from ._trig import with_fast_trig

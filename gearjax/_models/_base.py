@@ -159,6 +159,25 @@ def checked_model(model, name: str = "model"):
     return type(model).check(model)
 
 
+
+def period_and_piece(model, t):
+    """Index (a float) of the mesh period containing `t` and the piece of that period, snapped
+    onto a breakpoint within rounding (64 ulp of `max(|t|, T)`): the one rule by which the
+    integrators and the models place a time."""
+    t = jnp.asarray(t)
+    period = model.period
+    offsets = model.piece_offsets()
+    tol = 64 * jnp.finfo(t.dtype).eps * jnp.maximum(jnp.abs(t), period)
+    m = jnp.floor(t / period)
+    # Snap onto a period start when within rounding of it.
+    m = jnp.where(t - m * period >= period - tol, m + 1, m)
+    m = jnp.where(t - m * period < -tol, m - 1, m)
+    c = t - m * period
+    piece = jnp.zeros(jnp.shape(c), jnp.int32)
+    for k in range(1, offsets.shape[0] - 1):
+        piece = piece + ((c + tol) >= offsets[k]).astype(jnp.int32)
+    return m, piece
+
 class AbstractPiecewiseModel(eqx.Module):
     r"""A forced piecewise-smooth model with `n_state` states: the interface every analysis of
     gearjax drives (`simulate`, `poincare`, `sweep`, `find_periodic_orbit`, `continuation`,

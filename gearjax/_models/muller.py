@@ -10,13 +10,12 @@ after which it leaves. Per pair, the deviation from the ideal mesh is its tooth'
 error plus a tip-relief parabola and a linear term along the path (the paper's Eq. 3.2; the
 reading and the mapping of its terms are in `docs/models.md`).
 
-**Pieces.** Each mesh period is split at `[0, h_T, t_II, T]`: the double-contact zone
-`[0, t_II)` (cut after a short first piece of length `h_T = 1e-6 T`, below) and the
-single-contact zone. The pair stiffness jumps at $t_{II}$ and at the period start, where pairs
-enter and leave.
+**Pieces.** Each mesh period is split at `[0, t_II, T]`: the double-contact zone `[0, t_II)`
+(piece 0) and the single-contact zone (piece 1). The pair stiffness jumps at $t_{II}$ and at
+the period start, where pairs enter and leave.
 
-**Modes.** The contact state of the mesh is an int32 array of shape `(4,)`:
-`(new, old, tied, parity)`. `new` is the state of the pair that entered at the start of the
+**Modes.** The contact state of the mesh is an int32 array of shape `(3,)`:
+`(new, old, tied)`. `new` is the state of the pair that entered at the start of the
 current period, `old` that of the pair that entered one period earlier (in mesh until
 $t_{II}$), each 0 (back flank), 1 (free) or 2 (drive), as in `_contact`. At a period start the
 new pair becomes the old one and the entering tooth gets its state from its gap and relative
@@ -28,15 +27,12 @@ pair leaves.
   instant, and diffrax stops only once there: the old pair's conditions are switched off and
   `next_mode` moves both pairs together. (Otherwise the second switch is missed whenever the
   located time lies just past the root.)
-- `parity` is the period index mod 2 at the last update. `gearjax.flow` does not call
-  `enter_piece` when a call *ends* on a period start without stepping onto it (`simulate` or
-  `poincare` sampling at $t = nT$, when $nT$ and the breakpoint differ in the last bit), so the
-  next call starts the period with the previous period's mode. Such a stale mode is recognised
-  by its parity: the pairs' contact laws are then taken by value (continuous, kinked, no
-  events) until the next breakpoint, which is the end of the short first piece, and there
-  `enter_piece` re-reads the states from the gaps. The error of integrating `1e-6 T` by value
-  is far below the tolerance. (With the integrator stepping onto a breakpoint that coincides
-  with `t1`, the short piece could go; see `docs/models.md`.)
+
+Both integrators step onto every breakpoint, also one that coincides (within rounding) with
+the end `t1` of a flow call (`simulate` or `poincare` sampling at $t = nT$), and call
+`enter_piece` there, so a call never ends a period with the previous period's mode. (Earlier
+versions carried a period-parity bit and a short first piece `[0, 1e-6 T)` to recover from
+such stale modes; the tests that needed them, sampling on period starts, pass without.)
 
 **Event hysteresis.** Each event condition is offset by $h = 10^{-7}$ (`_HYSTERESIS`): a switch
 is located when the gap has passed its boundary by $h$. The located state lies a rounding error
@@ -65,6 +61,7 @@ from ._base import (
     check_fields,
     check_parameter,
     common_checks,
+    period_and_piece,
 )
 
 BACK, FREE, DRIVE = _contact.BACK, _contact.SEPARATED, _contact.DRIVE
@@ -74,11 +71,6 @@ BACK, FREE, DRIVE = _contact.BACK, _contact.SEPARATED, _contact.DRIVE
 # about +2 _HYSTERESIS rather than at a rounding-sized value of either sign (see the module
 # documentation). Measured effect on the Sato-equivalent case: differences 1e-13.
 _HYSTERESIS = 1e-7
-
-# Each period starts with a short piece [0, _SETTLE T): a flow call that starts on a period start
-# with a stale mode integrates only this piece by value, and the breakpoint at its end, which the
-# integrator does step onto, re-reads the contact states (see the module documentation).
-_SETTLE = 1e-6
 
 
 def torques_to_excitation(P, delta_P, i):
@@ -331,21 +323,16 @@ class MullerModel(AbstractGearModel):
         r"""Double-contact time per period, $t_{II} = (\varepsilon - 1) T$."""
         return (self.contact_ratio - 1) * self.period
 
-    @property
-    def _t_settle(self) -> Float[Array, ""]:
-        """End of the short first piece of each period (see the module documentation)."""
-        return jnp.minimum(_SETTLE, 0.5 * (self.contact_ratio - 1)) * self.period
-
     def _pairs(self, c, piece, m):
         """Deviations and stiffnesses of the (new, old) pairs at time `c` into period `m`.
 
-        `piece` selects the formulas (0, 1: double contact; 2: single contact, where the old
-        pair is out of mesh and gets stiffness 0). Returns `(e, e_back, e_rate, stiffness)`, each a
+        `piece` selects the formulas (0: double contact; 1: single contact, where the old pair
+        is out of mesh and gets stiffness 0). Returns `(e, e_back, e_rate, stiffness)`, each a
         tuple (new, old) shaped like `c`; `e_rate` is $de/dt$ (the same for both flanks).
         """
         eps = self.contact_ratio
         path = eps * self.period  # time a pair spends in mesh
-        double = piece < 2
+        double = piece == 0
         # Path coordinates xi = s / (eps T) in [0, 1); entry zone xi < (eps-1)/eps, exit zone
         # xi >= 1/eps.
         xi_new = c / path
@@ -370,16 +357,10 @@ class MullerModel(AbstractGearModel):
                 (rate_new, rate_old), (k_new, k_old))
 
     def _period_piece(self, t):
-        """Period index (int32) and piece of time `t`, snapping onto breakpoints within rounding."""
-        period = self.period
-        tol = 64 * jnp.finfo(t.dtype).eps * jnp.maximum(jnp.abs(t), period)
-        m = jnp.floor(t / period)
-        m = jnp.where(t - m * period >= period - tol, m + 1, m)
-        m = jnp.where(t - m * period < -tol, m - 1, m)
-        c = t - m * period
-        piece = (jnp.where(c + tol >= self._t_settle, 1, 0)
-                 + jnp.where(c + tol >= self.t_double, 1, 0)).astype(jnp.int32)
-        return m, c, piece
+        """Period index (float), time into the period and piece of time `t`, snapped onto the
+        breakpoints within rounding (`period_and_piece`, the integrators' own rule)."""
+        m, piece = period_and_piece(self, t)
+        return m, t - m * self.period, piece
 
     def _region(self, x, v, e, e_back, e_rate):
         """Contact state of one pair, robust on its boundaries (cf. `_contact.region_of`).
@@ -415,41 +396,30 @@ class MullerModel(AbstractGearModel):
 
     def piece_offsets(self):
         zero = jnp.zeros_like(self.period)
-        return jnp.stack([zero, self._t_settle, self.t_double, self.period])
+        return jnp.stack([zero, self.t_double, self.period])
 
     def initial_mode(self, t, y):
         if not self.exact:
-            return jnp.zeros((4,), jnp.int32)
+            return jnp.zeros((3,), jnp.int32)
         m_float, c, piece = self._period_piece(jnp.asarray(t))
         m = m_float.astype(jnp.int32)
         x, v = y[0], y[1]
         e, e_back, rate, _ = self._pairs(c, piece, m)
         new = self._region(x, v, e[0], e_back[0], rate[0])
-        old = jnp.where(piece < 2, self._region(x, v, e[1], e_back[1], rate[1]), FREE)
-        tied = (piece < 2) & self._tied(m) & (new == old)
-        return jnp.stack([new, old, tied.astype(jnp.int32), jnp.mod(m, 2)]).astype(jnp.int32)
-
-    def _stale(self, mode, m):
-        """Whether `mode` was last updated in the previous period (a period start was missed).
-
-        Happens when a flow call ends on a period start without `enter_piece` being called (see
-        the module documentation); the pairs' states are then taken by value until the next
-        breakpoint.
-        """
-        return mode[3] != jnp.mod(m, 2)
+        old = jnp.where(piece == 0, self._region(x, v, e[1], e_back[1], rate[1]), FREE)
+        tied = (piece == 0) & self._tied(m) & (new == old)
+        return jnp.stack([new, old, tied.astype(jnp.int32)]).astype(jnp.int32)
 
     def segment_vector_field(self, t, y, mode, piece, t_period):
         x, v = y[0], y[1]
         c = t - t_period
         m = self._period_index(t_period)
         e, e_back, _, k = self._pairs(c, piece, m)
-        stale = self._stale(mode, m)
         force = jnp.zeros_like(x)
         for j in range(2):
             width = self.eta + e[j] + e_back[j]
             if self.exact:
-                g = jnp.where(stale, _contact.backlash(x - e[j], width),
-                              _contact.backlash_in_region(x - e[j], width, mode[j]))
+                g = _contact.backlash_in_region(x - e[j], width, mode[j])
             else:
                 g = _contact.smooth_backlash(x - e[j], width, self.smoothing)
             force = force + k[j] * g
@@ -462,8 +432,7 @@ class MullerModel(AbstractGearModel):
         m = self._period_index(t_period)
         e, e_back, _, _ = self._pairs(c, piece, m)
         one = jnp.ones_like(x)
-        fresh = ~self._stale(mode, m)
-        active = (fresh, fresh & (piece < 2) & (mode[2] == 0))
+        active = (jnp.ones((), bool), (piece == 0) & (mode[2] == 0))
         conds = []
         for j in range(2):
             state = mode[j]
@@ -488,19 +457,14 @@ class MullerModel(AbstractGearModel):
         m = self._period_index(t_period)
         e, e_back, rate, _ = self._pairs(c, piece, m)
         wrap = piece == 0
-        # The mode is current if it was last set in this period, or in the previous one at a
-        # period start; otherwise (a missed period start) the states are re-read from the gaps.
-        stale = mode[3] != jnp.where(wrap, jnp.mod(m - 1, 2), jnp.mod(m, 2))
+        # At a period start the previous period's new pair becomes the old one (its deviation
+        # is continuous there, xi = 1/eps, so its state carries over) and the entering tooth
+        # takes its state from its gaps; at t_II the old pair leaves.
         region_new = self._region(x, v, e[0], e_back[0], rate[0])
-        region_old = self._region(x, v, e[1], e_back[1], rate[1])
-        # At a period start the previous period's new pair becomes the old one; its deviation
-        # is continuous there (xi = 1/eps), so its state carries over.
-        continuing = jnp.where(stale, region_old, mode[0])
-        new = jnp.where(wrap, region_new, jnp.where(stale, region_new, mode[0]))
-        old = jnp.where(wrap, continuing, jnp.where(stale, region_old, mode[1]))
-        old = jnp.where(piece < 2, old, FREE)
-        tied = (piece < 2) & self._tied(m) & (new == old)
-        return jnp.stack([new, old, tied.astype(jnp.int32), jnp.mod(m, 2)]).astype(jnp.int32)
+        new = jnp.where(wrap, region_new, mode[0])
+        old = jnp.where(wrap, mode[0], FREE)
+        tied = wrap & self._tied(m) & (new == old)
+        return jnp.stack([new, old, tied.astype(jnp.int32)]).astype(jnp.int32)
 
     @staticmethod
     def _by_value_args(t, y):
