@@ -99,14 +99,15 @@ class _Lanes(eqx.Module):
     buf_idx: Int[Array, "lanes slots"]
     n_buf: Int[Array, " lanes"]
     # Tangent mode only (None otherwise): the tangents of y along the n basis vectors of the
-    # tangent space (columns of `dy`), re-orthonormalised every mesh period, and the
-    # accumulated logs of the growth factors (total and per block); for methods that re-step
-    # onto a located switch also the tangents of t and h (`dt`, `dh`; None otherwise).
+    # tangent space (columns of `dy`), re-orthonormalised every mesh period, the accumulated
+    # logs of the growth factors (`lsum`) and the running statistics of their block sums
+    # (`lstat`, see `_block_stats`); for methods that re-step onto a located switch also the
+    # tangents of t and h (`dt`, `dh`; None otherwise).
     dt: Float[Array, "lanes state"] | None = None
     dy: Float[Array, "lanes state state"] | None = None
     dh: Float[Array, "lanes state"] | None = None
     lsum: Float[Array, "lanes state"] | None = None
-    lblk: Float[Array, "lanes blocks state"] | None = None
+    lstat: Float[Array, "lanes 4 state"] | None = None
 
 
 # The per-member state kept between two runs of the engine (`_run_core(start=...)`).
@@ -535,7 +536,7 @@ def _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, s: _
     new = _Lanes(s.member, t_new, y_new, m_new.astype(jnp.int32), j_new.astype(jnp.int32),
                  piece_new.astype(jnp.int32),
                  mode, h_next, h_save, pending_new, status.astype(jnp.int32), n_acc, n_rej,
-                 n_evt, done, buf, buf_idx, n_buf, s.dt, s.dy, s.dh, s.lsum, s.lblk)
+                 n_evt, done, buf, buf_idx, n_buf, s.dt, s.dy, s.dh, s.lsum, s.lstat)
     # Lanes that are done keep their state.
     new = jax.tree_util.tree_map(lambda old, nw: jnp.where(s.done, old, nw), s, new)
     if not with_aux:
@@ -665,12 +666,30 @@ def _lane_step_tangent(cfg, model_static, t0, n_transient, stop, max_steps, lyap
     q, logs = _orthonormalize(dy)
     dy = jnp.where(qr_now, q, dy)
     lsum = jnp.where(qr_now, s.lsum + logs, s.lsum)
-    blk = k // cfg.block_size
-    in_blk = qr_now & (blk < cfg.n_blocks)
-    lblk = jnp.stack([jnp.where(in_blk & (blk == b), s.lblk[b] + logs, s.lblk[b])
-                      for b in range(cfg.n_blocks)])
-    return eqx.tree_at(lambda z: (z.dt, z.dy, z.dh, z.lsum, z.lblk), new_full,
-                       (dt, dy, dh, lsum, lblk), is_leaf=lambda x: x is None)
+    lstat = _block_stats(cfg, s.lstat, logs, qr_now, k)
+    return eqx.tree_at(lambda z: (z.dt, z.dy, z.dh, z.lsum, z.lstat), new_full,
+                       (dt, dy, dh, lsum, lstat), is_leaf=lambda x: x is None)
+
+
+def _block_stats(cfg, lstat, logs, qr_now, k):
+    """The block statistics after window period `k` (when `qr_now`) with growth logs `logs`.
+
+    `lstat = (current block's sum, shift K, sum of (X_b - K), sum of (X_b - K)^2)` over the
+    completed blocks' sums `X_b`, with `K = X_0` (the shift keeps the variance free of
+    cancellation). Four per-lane values per exponent instead of one per block: updating an
+    `(n_blocks, n)` array by a select chain every step cost ~25 ns per member-step (10 blocks
+    against 1, measured), a tenth of a tangent step.
+    """
+    cur, shift, s1, s2 = lstat[0], lstat[1], lstat[2], lstat[3]
+    in_blk = qr_now & (k // cfg.block_size < cfg.n_blocks)
+    cur = jnp.where(in_blk, cur + logs, cur)
+    end = in_blk & ((k + 1) % cfg.block_size == 0)
+    shift = jnp.where(end & (k + 1 == cfg.block_size), cur, shift)
+    d = cur - shift
+    s1 = jnp.where(end, s1 + d, s1)
+    s2 = jnp.where(end, s2 + d * d, s2)
+    cur = jnp.where(end, 0.0, cur)
+    return jnp.stack([cur, shift, s1, s2])
 
 
 def _lane_init(cfg, model_static, t0, leaves, member, y0):
@@ -705,11 +724,11 @@ def _tangent_init(cfg, n_state, dtype):
     """The tangent fields of a fresh lane: the identity basis, zero logs (`dt`, `dh` only for
     methods that re-step onto a located switch)."""
     if cfg.n_blocks == 0:
-        return dict(dt=None, dy=None, dh=None, lsum=None, lblk=None)
+        return dict(dt=None, dy=None, dh=None, lsum=None, lstat=None)
     z = jnp.zeros((n_state,), dtype)
     th = z if cfg.method.redo_events else None
     return dict(dt=th, dy=jnp.eye(n_state, dtype=dtype), dh=th, lsum=z,
-                lblk=jnp.zeros((cfg.n_blocks, n_state), dtype))
+                lstat=jnp.zeros((4, n_state), dtype))
 
 
 def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_valid, t0, n_transient, stop,
@@ -743,8 +762,8 @@ def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_valid, t0, n_tra
                            buf_idx=jnp.full((n_lanes, _BUF_SLOTS), R, jnp.int32), n_buf=zeros,
                            **kept)
         tan = jax.vmap(lambda _: _tangent_init(cfg, n_state, dtype))(member)
-        return eqx.tree_at(lambda q: (q.dt, q.dy, q.dh, q.lsum, q.lblk), lanes,
-                           (tan["dt"], tan["dy"], tan["dh"], tan["lsum"], tan["lblk"]),
+        return eqx.tree_at(lambda q: (q.dt, q.dy, q.dh, q.lsum, q.lstat), lanes,
+                           (tan["dt"], tan["dy"], tan["dh"], tan["lsum"], tan["lstat"]),
                            is_leaf=lambda x: x is None)
 
     init_member = jnp.full((n_lanes,), n_batch, jnp.int32)
@@ -756,7 +775,7 @@ def _run_core(cfg: _Config, model_static, batched_leaves, y0, n_valid, t0, n_tra
             for k in _KEEP}
     if tangent:
         keep["lsum"] = jnp.zeros((n_batch, n_state), dtype)
-        keep["lblk"] = jnp.zeros((n_batch, cfg.n_blocks, n_state), dtype)
+        keep["lstat"] = jnp.zeros((n_batch, 4, n_state), dtype)
 
     def write_out(lanes, keep):
         idx = jnp.where(lanes.done, lanes.member, n_batch)
@@ -924,8 +943,10 @@ def _exponents(final, cfg, period, status):
     exps = final["lsum"] / (cfg.window * tau)
     nb = cfg.n_blocks
     if nb >= 2:
-        blocks = final["lblk"] / (cfg.block_size * tau[:, None])
-        spread = jnp.std(blocks, axis=1, ddof=1) / np.sqrt(nb)
+        # The standard deviation of the block means (ddof 1) from the shifted sums.
+        s1, s2 = final["lstat"][:, 2], final["lstat"][:, 3]
+        var = jnp.maximum(s2 - s1 * s1 / nb, 0.0) / (nb - 1)
+        spread = jnp.sqrt(var) / (cfg.block_size * tau) / np.sqrt(nb)
     else:
         spread = jnp.full_like(exps, jnp.nan)
     order = jnp.argsort(-exps, axis=1)
