@@ -411,3 +411,30 @@ def test_written_out_tangent_step_equals_linearize_of_the_lane_step(which):
         s = nxt
     assert n_event > 50
     assert worst < 1e-11 and worst_event < 1e-11
+
+
+def test_block_spread_from_running_sums_equals_numpy_std_of_the_block_sums():
+    # The Lyapunov lanes keep four running sums per exponent instead of every block's sum;
+    # the spread they give equals numpy's std (ddof 1) of the block means over the window,
+    # also when the blocks differ and the mean is large against the spread (cancellation).
+    from gearjax._engine import _loop, _method
+
+    rng = np.random.default_rng(1)
+    window, nb = 60, 6
+    cfg = _loop._Config(method=_method.method_of(diffrax.Tsit5()), rtol=1e-9, atol=1e-9,
+                        n_record=2, every=1, lanes=2, fast_trig=True, window=window,
+                        n_blocks=nb, block_size=window // nb)
+    logs = -3.0 + 1e-4 * rng.normal(size=(window, 2)) + np.linspace(0, 1e-3, window)[:, None]
+    lstat = jnp.zeros((4, 2))
+    step = jax.jit(lambda st, lg, k: _loop._block_stats(cfg, st, lg, jnp.bool_(True), k))
+    for k in range(window):
+        lstat = step(lstat, jnp.asarray(logs[k]), jnp.int32(k))
+    tau = 2 * np.pi / 1.5
+    final = {"lsum": jnp.asarray(logs.sum(0))[None], "lstat": lstat[None]}
+    exps, spread = _loop._exponents(final, cfg, jnp.asarray([tau]), jnp.zeros((1,), jnp.int32))
+    blocks = logs.reshape(nb, window // nb, 2).sum(1) / (window // nb * tau)
+    want = np.std(blocks, axis=0, ddof=1) / np.sqrt(nb)
+    order = np.argsort(-logs.sum(0))
+    np.testing.assert_allclose(np.asarray(exps[0]), logs.sum(0)[order] / (window * tau),
+                               rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(spread[0]), want[order], rtol=1e-9)
