@@ -388,8 +388,8 @@ def test_written_out_tangent_step_equals_linearize_of_the_lane_step(which):
     s = jax.vmap(functools.partial(_loop._lane_init, cfg, static, 0.0))(
         leaves, jnp.arange(n, dtype=jnp.int32), jnp.zeros((n, 2)))
     basis = jnp.broadcast_to(jnp.array([[1.0, 0.3], [-0.2, 1.0]]), (n, 2, 2))
-    s = eqx.tree_at(lambda q: (q.dy, q.lsum, q.lblk), s,
-                    (basis, jnp.zeros((n, 2)), jnp.zeros((n, 1, 2))),
+    s = eqx.tree_at(lambda q: (q.dy, q.lsum, q.lstat), s,
+                    (basis, jnp.zeros((n, 2)), jnp.zeros((n, 4, 2))),
                     is_leaf=lambda x: x is None)
     args = (0.0, 0, 10**6, 10**9)  # t0, n_transient, stop, max_steps: never done
     # lyap_start beyond the run: no re-orthonormalisation, the raw step tangents compare.
