@@ -24,8 +24,8 @@ See `docs/engine.md` for the design and the measurements behind it. In short:
   batch neighbours (tested bit for bit).
 """
 
-import concurrent.futures
 import functools
+import threading
 
 import equinox as eqx
 import jax
@@ -306,9 +306,8 @@ def _lane_step(cfg, model_static, t0, n_transient, stop, max_steps, leaves, s: _
     f1 = fs[-1] if meth.last_stage_is_solution else f(s.t + h, y1)
     # Materialise the step once: otherwise XLA duplicates the (cheap, elementwise) stage chain
     # into every fusion that reads it (measured: 4x the multiplies of the jaxpr, 2 us per
-    # lane-iteration). The stage points too, which the tangent step reads: stored values
-    # shared by the primal and the tangent, so that the primal's fusions (and their rounding)
-    # are the same with and without tangents.
+    # lane-iteration). The stage points too, which the tangent step (`_y_tangent_step`)
+    # reads: it reads only stored values of the primal.
     y1, err, fs, f1, newton_ok, zs = _materialize((y1, err, fs, f1, newton_ok, zs[1:]))
     zs = [s.y] + list(zs)
     scaled = _method.max_over(jnp.abs(err) / _scale(cfg, s.y, y1))
@@ -913,6 +912,8 @@ def _execute(cfg, static, leaves, y0, scalars, start, devices, period):
     # one thread ran one after the other, 0.97 s against 0.48 s for one device's share; from
     # two threads they ran side by side, 0.54 s. A shard_map over the two devices ran them
     # one after the other too.) Each device's program is also compiled in its own thread.
+    outs = [None] * n_dev
+
     def one(d):
         dev = devices[d]
         part = slice(d * per, (d + 1) * per)
@@ -920,14 +921,26 @@ def _execute(cfg, static, leaves, y0, scalars, start, devices, period):
         def put(tree):
             return jax.device_put(jax.tree_util.tree_map(lambda a: a[part], tree), dev)
 
-        res = _run(cfg, static, put(leaves_q), put(y0_q),
-                   jax.device_put(jnp.int32(n_valid[d]), dev),
-                   *jax.device_put(scalars, dev), put(start_q))
-        return jax.tree_util.tree_map(np.asarray, res)
+        try:
+            res = _run(cfg, static, put(leaves_q), put(y0_q),
+                       jax.device_put(jnp.int32(n_valid[d]), dev),
+                       *jax.device_put(scalars, dev), put(start_q))
+            outs[d] = (True, jax.tree_util.tree_map(np.asarray, res))
+        except BaseException as e:  # re-raised in the calling thread
+            outs[d] = (False, e)
 
-    with concurrent.futures.ThreadPoolExecutor(n_dev) as pool:
-        outs = list(pool.map(one, range(n_dev)))
-    out = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *outs)
+    # Daemon threads, joined with a timeout: an interrupt (Ctrl-C) reaches the caller at once
+    # (a sweep then keeps its finished chunks) instead of after the devices' runs end.
+    threads = [threading.Thread(target=one, args=(d,), daemon=True) for d in range(n_dev)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        while th.is_alive():
+            th.join(0.05)
+    for ok, res in outs:
+        if not ok:
+            raise res
+    out = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *(res for _, res in outs))
     return unpermute(out)
 
 
