@@ -567,24 +567,21 @@ def _y_tangent_step(cfg, model_static, leaves, s: _Lanes, new: _Lanes, aux):
     against it and against `lyapunov_spectrum`), at a fraction of the cost.
     """
     meth = cfg.method
+    model = eqx.combine(leaves, model_static)
     vf, conds = _model_fns(model_static, cfg)
     h, tp = aux["h"], aux["tp"]
-    n_ev = eqx.combine(leaves, model_static).n_events
+    n_ev = model.n_events
     ys = aux["zs"]
     theta = aux["theta"]
     if n_ev > 0:
         # The located switch's time and state are the new ones where a switch was taken
-        # (elsewhere unused): read from the primal, not recomputed, so the tangent shares no
-        # computation with the primal's fusions.
+        # (elsewhere unused): read from the primal, not recomputed.
         t_e, y_e = new.t, new.y
         # d/dtheta of the dense output at theta.
-        cs = aux["coeffs"]
-        acc = len(cs) * cs[-1]
-        for p in range(len(cs) - 1, 0, -1):
-            acc = p * cs[p - 1] + theta * acc
-        y_th = acc
+        _, y_th = jax.jvp(lambda th: _method.dense_eval(s.y, aux["coeffs"], th), (theta,),
+                          (jnp.ones_like(theta),))
         f_new = vf(leaves, new.t, new.y, new.mode, new.piece,
-                   new.m.astype(s.y.dtype) * eqx.combine(leaves, model_static).period)
+                   new.m.astype(s.y.dtype) * model.period)
         slope = y_th - h * f_new
         j_star, dgt = aux["j_star"], aux["dgt"]
         dgt = jnp.where(dgt == 0, 1.0, dgt)
@@ -599,8 +596,10 @@ def _y_tangent_step(cfg, model_static, leaves, s: _Lanes, new: _Lanes, aux):
                                (ys[i],), (dyi,))[1])
         dy1 = dy0 + h * _method._comb(meth.b, dks)
         if n_ev > 0:
-            dcs = [h * _method._comb(tuple(_method._TSIT5_W[:, p]), dks) for p in range(4)]
-            dye = _method.dense_eval(dy0, dcs, theta)
+            # The dense output is linear in (y0, stages): its coefficients from the stage
+            # tangents are the tangents of its coefficients.
+            dye = _method.dense_eval(dy0, _method.dense_coeffs(meth, dy0, None, h, dks, None),
+                                     theta)
             dg = jax.jvp(lambda y: conds(leaves, t_e, y, s.mode, s.piece, tp), (y_e,),
                          (dye,))[1]
             dth = jnp.where(aux["at_start"], 0.0,

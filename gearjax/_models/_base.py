@@ -159,7 +159,6 @@ def checked_model(model, name: str = "model"):
     return type(model).check(model)
 
 
-
 def period_and_piece(model, t):
     """Index (a float) of the mesh period containing `t` and the piece of that period, snapped
     onto a breakpoint within rounding (64 ulp of `max(|t|, T)`): the one rule by which the
@@ -177,6 +176,7 @@ def period_and_piece(model, t):
     for k in range(1, offsets.shape[0] - 1):
         piece = piece + ((c + tol) >= offsets[k]).astype(jnp.int32)
     return m, piece
+
 
 class AbstractPiecewiseModel(eqx.Module):
     r"""A forced piecewise-smooth model with `n_state` states: the interface every analysis of
